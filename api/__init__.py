@@ -1,0 +1,1 @@
+"""The interfaces of MODUR: the ``modur`` command line and the HTTP service."""

@@ -1,0 +1,57 @@
+"""The ``modur`` command line: one sub-command module each, registered here.
+
+Exit codes: 0 success; 1 the input was read but is invalid or the task failed (the
+reason is printed); 2 the input could not be read or the arguments are wrong.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+from topology.errors import InputError, ModurError
+
+__all__ = ["build_parser", "main"]
+
+
+def _command_modules() -> list[ModuleType]:
+    # Imported lazily so that ``modur --help`` stays fast and a command's heavy
+    # dependencies (OMPL, FastAPI) load only when that command runs.
+    from api.cli import cmd_pose, cmd_workspace
+
+    return [cmd_workspace, cmd_pose]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="modur",
+        description="MODUR modular robot: kinematics, planning, simulation and execution.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in _command_modules():
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except InputError as exc:
+        print(f"modur {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ModurError as exc:
+        print(f"modur {args.command}: {exc}", file=sys.stderr)
+        for problem in getattr(exc, "problems", []):
+            print(f"  - {problem}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The hardware bridge: protocol codec, serial links, control loop and simulated devices."""

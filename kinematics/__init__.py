@@ -1,0 +1,1 @@
+"""Kinematics of MODUR: one module, whole assemblies, and the plan replay simulator."""

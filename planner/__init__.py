@@ -1,0 +1,1 @@
+"""Reconfiguration planning: rotation and transition primitives chained by a search."""

@@ -1,0 +1,1 @@
+"""Structure of MODUR assemblies: modules, connectors, connections and docks (no geometry)."""

@@ -1,0 +1,160 @@
+"""The one exception tree of the MODUR project.
+
+Every error a user can cause derives from :class:`ModurError` and names what was wrong
+and where (module id, connector, constraint, JSON path). Foreign exceptions are
+translated once, at the edge that meets them, with ``raise X from exc``.
+
+::
+
+    ModurError
+    ├── InputError                  bad user input (CLI exit 2, HTTP 4xx)
+    │   ├── PoseInputError          a pose array of the wrong shape, NaN, out of range
+    │   └── ConfigurationFormatError  a configuration or plan file that does not parse
+    ├── ConfigurationError          a configuration that parses but is not valid
+    │   ├── StructureError          unknown ids, connector used twice, no dock path, ...
+    │   └── GeometryError           a broken module constraint, open loop, collision
+    ├── KinematicsError             a numerical failure inside the kinematics
+    │   └── InverseKinematicsError  no joint state reaches the requested target
+    ├── PlanningError               the planner could not deliver a plan
+    │   ├── InvalidProblem          start or goal invalid, module counts differ
+    │   ├── NoPlanFound             the search space within the limits holds no plan
+    │   ├── PlanningTimeout         the time limit ran out
+    │   ├── PlanningCancelled       cancelled by the caller
+    │   └── PathPlanningError       OMPL found no collision-free path for a motion
+    ├── ReplayError                 a plan document the simulator cannot replay at all
+    └── BridgeError                 the hardware bridge
+        ├── ProtocolError           a malformed frame, CRC failure, bad payload
+        │   └── VersionMismatch     the device speaks another protocol version
+        ├── LinkError               the port vanished, could not be opened, timed out
+        ├── DeviceFault             the device reported a fault (dead-man, reboot, sensor)
+        └── ExecutionError          a plan step could not be executed on the robot
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "BridgeError",
+    "ConfigurationError",
+    "ConfigurationFormatError",
+    "DeviceFault",
+    "ExecutionError",
+    "GeometryError",
+    "InputError",
+    "InvalidProblem",
+    "InverseKinematicsError",
+    "KinematicsError",
+    "LinkError",
+    "ModurError",
+    "NoPlanFound",
+    "PathPlanningError",
+    "PlanningCancelled",
+    "PlanningError",
+    "PlanningTimeout",
+    "PoseInputError",
+    "ProtocolError",
+    "ReplayError",
+    "StructureError",
+    "VersionMismatch",
+]
+
+
+class ModurError(Exception):
+    """Base of every MODUR error. ``code`` is a stable machine-readable identifier."""
+
+    code = "modur_error"
+
+
+class InputError(ModurError, ValueError):
+    code = "bad_input"
+
+
+class PoseInputError(InputError):
+    code = "bad_pose"
+
+
+class ConfigurationFormatError(InputError):
+    code = "bad_configuration_format"
+
+
+class ConfigurationError(ModurError):
+    """A configuration that parses but is not valid; ``problems`` lists every problem."""
+
+    code = "invalid_configuration"
+
+    def __init__(self, message: str, problems: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.problems: list[str] = list(problems or [])
+
+
+class StructureError(ConfigurationError):
+    code = "invalid_structure"
+
+
+class GeometryError(ConfigurationError):
+    code = "invalid_geometry"
+
+
+class KinematicsError(ModurError):
+    code = "kinematics_error"
+
+
+class InverseKinematicsError(KinematicsError):
+    code = "ik_failed"
+
+
+class PlanningError(ModurError):
+    code = "planning_error"
+
+
+class InvalidProblem(PlanningError):
+    """Start or goal invalid, or the two cannot be compared; ``problems`` says why."""
+
+    code = "invalid_problem"
+
+    def __init__(self, message: str, problems: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.problems: list[str] = list(problems or [])
+
+
+class NoPlanFound(PlanningError):
+    code = "no_plan"
+
+
+class PlanningTimeout(PlanningError):
+    code = "planning_timeout"
+
+
+class PlanningCancelled(PlanningError):
+    code = "planning_cancelled"
+
+
+class PathPlanningError(PlanningError):
+    code = "path_planning_failed"
+
+
+class ReplayError(ModurError):
+    code = "replay_error"
+
+
+class BridgeError(ModurError):
+    code = "bridge_error"
+
+
+class ProtocolError(BridgeError):
+    code = "protocol_error"
+
+
+class VersionMismatch(ProtocolError):
+    code = "protocol_version_mismatch"
+
+
+class LinkError(BridgeError):
+    code = "link_error"
+
+
+class DeviceFault(BridgeError):
+    code = "device_fault"
+
+
+class ExecutionError(BridgeError):
+    code = "execution_error"
