@@ -41,7 +41,7 @@ __all__ = [
     "Waypoint",
 ]
 
-PLAN_VERSION = 1
+PLAN_VERSION: Literal[1] = 1
 ConnectorName = Literal["A", "B", "C", "D"]
 SixAngles = Annotated[list[float], Field(min_length=6, max_length=6)]
 
