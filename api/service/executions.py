@@ -1,0 +1,322 @@
+"""Plan executions: one at a time per module, journalled step by step in the store.
+
+Before anything moves, the plan's start state is checked against the robot: its
+topology (from the execution journal) and every SLG angle the devices measure now.
+Each confirmed step is journalled (and the robot's topology updated) in the same
+transaction, so a restart marks an interrupted execution ``interrupted`` at its last
+confirmed step and reads the robot's state back.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import Any
+
+from api.service.domain import Domain
+from api.service.events import EventHub
+from api.service.problems import ApiProblem, ProblemItem, item
+from api.service.robot import ModuleReading, RobotBackend
+from api.service.store import Store
+
+__all__ = ["SLG_NAMES", "ExecutionManager", "start_state_problems"]
+
+_log = logging.getLogger("modur.service.executions")
+SLG_NAMES = ("AB", "AC", "AD", "BC", "BD", "CD")
+ROBOT_CONFIGURATION = "configuration"
+ROBOT_SLG = "slg_deg"
+
+
+def start_state_problems(
+    expected: dict[str, list[float]],
+    readings: dict[str, ModuleReading],
+    tolerance_deg: float,
+) -> list[ProblemItem]:
+    """Every SLG whose measured angle is not within ``tolerance_deg`` of ``expected``."""
+    out: list[ProblemItem] = []
+    for module_id, want in sorted(expected.items()):
+        reading = readings.get(module_id)
+        if reading is None or reading.slg_deg is None:
+            why = reading.detail if reading is not None else "no reading"
+            out.append(item(["modules", module_id], f"module {module_id}: not measured ({why})"))
+            continue
+        for k, (w, got) in enumerate(zip(want, reading.slg_deg, strict=True)):
+            where: list[str | int] = ["modules", module_id, "slg_deg", k]
+            if got is None:
+                out.append(item(where, f"module {module_id} SLG_{SLG_NAMES[k]}: sensor failed"))
+            elif abs(got - w) > tolerance_deg:
+                out.append(
+                    item(
+                        where,
+                        f"module {module_id} SLG_{SLG_NAMES[k]}: measured {got:.1f} deg, "
+                        f"plan starts at {w:.1f} deg (tolerance {tolerance_deg:g} deg)",
+                    )
+                )
+    return out
+
+
+class ExecutionManager:
+    """Starts, journals, aborts and recovers executions on ``robot``."""
+
+    def __init__(
+        self,
+        store: Store,
+        hub: EventHub,
+        robot: RobotBackend,
+        domain: Domain,
+        *,
+        start_tolerance_deg: float,
+    ) -> None:
+        self._store, self._hub, self._robot, self._domain = store, hub, robot, domain
+        self._tolerance = start_tolerance_deg
+        self._lock = threading.Lock()
+        self._busy: dict[str, str] = {}  # module id -> execution id
+        self._abort: dict[str, threading.Event] = {}
+        self._threads: dict[str, threading.Thread] = {}
+        self._stopping = False
+
+    # ------------------------------------------------------------- recovery
+    def recover(self) -> list[str]:
+        """Mark executions that a restart cut short ``interrupted``; read the robot back."""
+        interrupted = []
+        for row in self._store.active_executions():
+            last = row["last_confirmed_step"]
+            detail = "the service stopped during the execution; " + (
+                "no step was confirmed" if last is None else f"last confirmed step {last}"
+            )
+            error = {
+                "type": "https://modur.dev/problems/interrupted",
+                "title": "Interrupted",
+                "status": 409,
+                "detail": detail,
+                "code": "interrupted",
+                "last_confirmed_step": last,
+            }
+            if self._store.set_execution_status(row["id"], "interrupted", error=error):
+                interrupted.append(row["id"])
+        example = self._domain.example_start
+        if (
+            example is not None
+            and self._robot.kind == "simulated"
+            and self._store.robot_value(ROBOT_CONFIGURATION) is None
+        ):
+            self._store.set_robot_value(ROBOT_CONFIGURATION, example())
+        self.remember_measured()
+        return interrupted
+
+    def remember_measured(self) -> dict[str, ModuleReading]:
+        """Read every module and keep the angles as the robot's last known state."""
+        readings = self._robot.read()
+        known: dict[str, Any] = dict(self._store.robot_value(ROBOT_SLG) or {})
+        for module_id, reading in readings.items():
+            if reading.ok and reading.slg_deg is not None:
+                known[module_id] = list(reading.slg_deg)
+        self._store.set_robot_value(ROBOT_SLG, known)
+        return readings
+
+    # ---------------------------------------------------------------- start
+    def start(self, plan_id: str) -> str:
+        """Check and start an execution of a succeeded plan; returns its id.
+
+        Raises:
+            ApiProblem: no such plan (404), plan not succeeded, unknown or busy
+                modules, start state not matching the robot (409), devices not
+                reachable (503).
+        """
+        plan_row = self._store.get_plan(plan_id)
+        if plan_row is None:
+            raise ApiProblem("not_found", f"no plan {plan_id}", status=404)
+        if plan_row["status"] != "succeeded":
+            raise ApiProblem(
+                "plan_not_succeeded", f"plan {plan_id} is {plan_row['status']}, not succeeded"
+            )
+        plan = plan_row["plan"]
+        expected = self._domain.slg_of(plan["start"])
+        modules = sorted(expected)
+        unknown = [m for m in modules if m not in self._robot.module_ids]
+        if unknown:
+            raise ApiProblem(
+                "unknown_module",
+                f"plan {plan_id} moves modules the robot does not have: {', '.join(unknown)} "
+                f"(robot: {', '.join(self._robot.module_ids) or 'none'})",
+            )
+        with self._lock:
+            busy = {m: self._busy[m] for m in modules if m in self._busy}
+            if busy:
+                raise ApiProblem(
+                    "module_busy",
+                    "; ".join(f"module {m} is in execution {e}" for m, e in busy.items()),
+                )
+            self._check_start(plan, expected)
+            execution_id = self._store.create_execution(plan_id, modules, len(plan["steps"]))
+            for m in modules:
+                self._busy[m] = execution_id
+            self._abort[execution_id] = threading.Event()
+            thread = threading.Thread(
+                target=self._run, args=(execution_id, plan), name=f"modur-{execution_id}"
+            )
+            self._threads[execution_id] = thread
+        thread.start()
+        return execution_id
+
+    def _check_start(self, plan: dict[str, Any], expected: dict[str, list[float]]) -> None:
+        robot_config = self._store.robot_value(ROBOT_CONFIGURATION)
+        if robot_config is not None:
+            differences = self._domain.topology_differences(robot_config, plan["start"])
+            if differences:
+                raise ApiProblem(
+                    "start_state_mismatch",
+                    "the plan's start topology is not the robot's (from its journal): "
+                    + "; ".join(d.detail for d in differences[:5]),
+                    errors=differences,
+                )
+        readings = self._robot.read()
+        unreadable = {m: r.detail for m, r in readings.items() if m in expected and not r.ok}
+        if unreadable:
+            raise ApiProblem(
+                "robot_unavailable",
+                "; ".join(f"module {m}: {why}" for m, why in unreadable.items()),
+            )
+        problems = start_state_problems(expected, readings, self._tolerance)
+        if problems:
+            raise ApiProblem(
+                "start_state_mismatch",
+                "the robot is not in the plan's start state: "
+                + "; ".join(p.detail for p in problems[:5]),
+                errors=problems,
+            )
+
+    # ------------------------------------------------------------------ run
+    def _run(self, execution_id: str, plan: dict[str, Any]) -> None:
+        topic = f"execution:{execution_id}"
+        abort = self._abort[execution_id]
+        try:
+            if abort.is_set() or not self._store.set_execution_status(execution_id, "running"):
+                self._store.set_execution_status(execution_id, "aborted")
+                return
+            self._hub.notify(topic)
+            self._store.set_robot_value(ROBOT_CONFIGURATION, plan["start"])
+
+            def on_step(entry: dict[str, Any]) -> None:
+                self._store.confirm_step(execution_id, entry)
+                self._follow_topology(entry)
+                self._hub.notify(topic)
+
+            outcome = self._robot.execute(plan, on_step=on_step, should_abort=abort.is_set)
+            status: str = outcome.status
+            error = outcome.error
+            if status == "aborted" and self._stopping:
+                status, error = "interrupted", _shutdown_error(execution_id, self._store)
+        except Exception as exc:  # a bridge failure must still end the execution
+            _log.exception("execution %s failed", execution_id)
+            status, error = "failed", _failure(exc)
+        finally:
+            with self._lock:
+                for m in [m for m, e in self._busy.items() if e == execution_id]:
+                    del self._busy[m]
+                self._abort.pop(execution_id, None)
+                self._threads.pop(execution_id, None)
+        try:
+            self.remember_measured()
+        except Exception:
+            _log.exception("could not read the robot after %s", execution_id)
+        self._store.set_execution_status(execution_id, status, error=error)
+        self._hub.notify(topic)
+
+    def _follow_topology(self, entry: dict[str, Any]) -> None:
+        if entry.get("connect") is None and entry.get("release") is None:
+            return
+        config = self._store.robot_value(ROBOT_CONFIGURATION)
+        if config is not None:
+            self._store.set_robot_value(
+                ROBOT_CONFIGURATION, self._domain.apply_changes(config, [entry])
+            )
+
+    # ---------------------------------------------------------------- abort
+    def abort(self, execution_id: str) -> str:
+        """Ask a running execution to stop; returns its status now.
+
+        Raises:
+            ApiProblem: no such execution (404).
+        """
+        row = self._store.get_execution(execution_id)
+        if row is None:
+            raise ApiProblem("not_found", f"no execution {execution_id}", status=404)
+        if row["status"] not in ("queued", "running"):
+            return str(row["status"])
+        self._store.request_abort(execution_id)
+        with self._lock:
+            flag = self._abort.get(execution_id)
+        if flag is not None:
+            flag.set()
+        return str(row["status"])
+
+    def estop(self) -> tuple[list[str], dict[str, str], list[str]]:
+        """Every relay off on every module, and every execution aborted.
+
+        Returns (modules stopped, modules that failed with why, executions aborted).
+        """
+        result = self._robot.estop()
+        with self._lock:
+            aborted = list(self._abort)
+            for flag in self._abort.values():
+                flag.set()
+        for execution_id in aborted:
+            self._store.request_abort(execution_id)
+        stopped = sorted(m for m, why in result.items() if why is None)
+        failed = {m: why for m, why in sorted(result.items()) if why is not None}
+        return stopped, failed, aborted
+
+    # ---------------------------------------------------------------- state
+    def busy_modules(self) -> list[str]:
+        with self._lock:
+            return sorted(self._busy)
+
+    def robot_configuration(self, readings: dict[str, ModuleReading]) -> dict[str, Any] | None:
+        """The robot's topology from the journal, joint states as ``readings`` measure."""
+        config = self._store.robot_value(ROBOT_CONFIGURATION)
+        if config is None:
+            return None
+        measured: dict[str, list[float]] = {}
+        for m, r in readings.items():
+            angles = [x for x in (r.slg_deg or ()) if x is not None]
+            if r.ok and len(angles) == len(SLG_NAMES):
+                measured[m] = angles
+        out: dict[str, Any] = self._domain.with_slg(config, measured)
+        return out
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """At shutdown: abort running executions and wait for their threads."""
+        with self._lock:
+            self._stopping = True
+            flags = list(self._abort.values())
+            threads = list(self._threads.values())
+        for flag in flags:
+            flag.set()
+        for thread in threads:
+            thread.join(timeout=timeout_s)
+
+
+def _failure(exc: Exception) -> dict[str, Any]:
+    code = getattr(exc, "code", "internal_error")
+    return {
+        "type": f"https://modur.dev/problems/{code}",
+        "title": type(exc).__name__,
+        "status": 500 if code == "internal_error" else 409,
+        "detail": str(exc) or type(exc).__name__,
+        "code": code,
+    }
+
+
+def _shutdown_error(execution_id: str, store: Store) -> dict[str, Any]:
+    row = store.get_execution(execution_id)
+    last = None if row is None else row["last_confirmed_step"]
+    return {
+        "type": "https://modur.dev/problems/interrupted",
+        "title": "Interrupted",
+        "status": 409,
+        "detail": "the service shut down during the execution; motors stopped; "
+        + ("no step was confirmed" if last is None else f"last confirmed step {last}"),
+        "code": "interrupted",
+        "last_confirmed_step": last,
+    }

@@ -1,0 +1,363 @@
+"""Planning jobs: a durable queue in the store, run in a process pool.
+
+The queue is the ``plans`` table: a dispatcher thread takes the oldest queued plan
+whenever a worker is free and submits it to a :class:`ProcessPoolExecutor` (spawned
+processes, so the event loop and the planner never share a CPU or a GIL). Each
+worker owns a slot in a shared byte array; ``should_stop`` reads its slot, so a
+cancel set by the service reaches the planner between two expansions. The worker
+also stops the planner at a hard deadline past the request's time limit, for a
+planning function that does not keep time itself. Progress reports travel back over
+a multiprocessing queue into the store (events for SSE and the plan's running stats).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import logging
+import math
+import multiprocessing as mp
+import queue
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from api.service.events import EventHub
+from api.service.problems import problem_from_error
+from api.service.store import Store
+from topology.errors import ModurError, PlanningCancelled, PlanningTimeout
+
+__all__ = ["PlanFunction", "PlanningJobs", "hard_deadline_s"]
+
+_log = logging.getLogger("modur.service.jobs")
+PROGRESS_INTERVAL_S = 0.25
+
+
+class PlanFunction(Protocol):
+    """The planning call a job makes (a module-level function, so that it pickles).
+
+    ``start`` and ``goal`` are configuration documents, ``options`` the request's
+    planner options; returns the plan document as JSON data. Raises the project's
+    planning errors (``PlanningCancelled`` when ``should_stop`` said so).
+    """
+
+    def __call__(
+        self,
+        start: dict[str, Any],
+        goal: dict[str, Any],
+        options: dict[str, Any],
+        *,
+        should_stop: Callable[[], bool],
+        progress: Callable[[dict[str, Any]], None],
+    ) -> dict[str, Any]: ...
+
+
+def hard_deadline_s(time_limit_s: float) -> float:
+    """How long the worker lets a planner run past nothing: the limit plus a grace."""
+    return time_limit_s * 1.1 + 2.0
+
+
+# ------------------------------------------------------------------ worker side
+_flags: Any = None
+_progress: Any = None
+
+
+def _init_worker(flags: Any, progress_queue: Any) -> None:
+    global _flags, _progress
+    _flags, _progress = flags, progress_queue
+
+
+def _warm(plan_fn: PlanFunction) -> str:
+    """Imports ``plan_fn``'s module in the worker (by unpickling it) before any job."""
+    return getattr(plan_fn, "__module__", "")
+
+
+def _sanitize(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _sanitize(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_sanitize(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if value is None or isinstance(value, str | int | float | bool):
+        return value
+    return str(value)
+
+
+def _run_job(
+    plan_fn: PlanFunction,
+    slot: int,
+    plan_id: str,
+    start: dict[str, Any],
+    goal: dict[str, Any],
+    options: dict[str, Any],
+) -> dict[str, Any]:
+    """Runs in a worker process: one planning call, its outcome as plain data."""
+    t0 = time.monotonic()
+    deadline = t0 + hard_deadline_s(float(options["time_limit_s"]))
+    last_sent = [0.0]
+    _flags[slot] = 0
+
+    def should_stop() -> bool:
+        return bool(_flags[slot]) or time.monotonic() > deadline
+
+    def progress(report: dict[str, Any]) -> None:
+        now = time.monotonic()
+        if now - last_sent[0] >= PROGRESS_INTERVAL_S:
+            last_sent[0] = now
+            data = _sanitize(dict(report))
+            data["elapsed_s"] = round(now - t0, 3)
+            _progress.put((plan_id, data))
+
+    try:
+        plan = plan_fn(start, goal, options, should_stop=should_stop, progress=progress)
+    except PlanningCancelled as exc:
+        if _flags[slot]:
+            return {"status": "cancelled", "error": problem_from_error(exc)}
+        late = PlanningTimeout(
+            f"the planner ran past its time limit of {options['time_limit_s']:g} s"
+        )
+        return {"status": "failed", "error": problem_from_error(late)}
+    except ModurError as exc:
+        return {"status": "failed", "error": problem_from_error(exc)}
+    except Exception as exc:
+        _log.exception("planning job %s crashed", plan_id)
+        return {"status": "failed", "error": _internal(f"{type(exc).__name__}: {exc}")}
+    elapsed = time.monotonic() - t0
+    stats = dict(plan.get("stats") or {})
+    stats.setdefault("time_s", round(elapsed, 4))
+    return {"status": "succeeded", "plan": plan, "stats": stats, "elapsed_s": elapsed}
+
+
+def _internal(detail: str) -> dict[str, Any]:
+    return {
+        "type": "https://modur.dev/problems/internal_error",
+        "title": "Internal error",
+        "status": 500,
+        "detail": detail,
+        "code": "internal_error",
+    }
+
+
+# ------------------------------------------------------------------ service side
+@dataclass
+class _Running:
+    plan_id: str
+    slot: int
+    future: Future[dict[str, Any]]
+    pool: ProcessPoolExecutor
+    deadline_s: float
+
+
+class PlanningJobs:
+    """Runs the queued plans of ``store`` with ``plan_fn`` in ``workers`` processes.
+
+    Call :meth:`start` once (after :meth:`Store.recover_plans`), :meth:`wake` after a
+    plan is queued, :meth:`cancel` to cancel one, :meth:`stop` at shutdown.
+    """
+
+    def __init__(
+        self,
+        store: Store,
+        hub: EventHub,
+        plan_fn: PlanFunction,
+        *,
+        workers: int = 1,
+        max_attempts: int = 2,
+    ) -> None:
+        self._store, self._hub, self._plan_fn = store, hub, plan_fn
+        self._workers, self._max_attempts = workers, max_attempts
+        self._ctx = mp.get_context("spawn")
+        self._flags: Any = self._ctx.RawArray("b", workers)
+        self._progress: Any = self._ctx.Queue()
+        self._pool: ProcessPoolExecutor | None = None
+        self._running: dict[str, _Running] = {}
+        self._lock = threading.Condition()
+        self._stopping = False
+        self._threads: list[threading.Thread] = []
+
+    # -------------------------------------------------------------- control
+    def start(self) -> None:
+        self._pool = self._new_pool()
+        for target, name in ((self._dispatch, "dispatch"), (self._drain, "progress")):
+            thread = threading.Thread(target=target, name=f"modur-jobs-{name}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        pool = ProcessPoolExecutor(
+            self._workers,
+            mp_context=self._ctx,
+            initializer=_init_worker,
+            initargs=(self._flags, self._progress),
+        )
+        for _ in range(self._workers):
+            pool.submit(_warm, self._plan_fn)  # start and import before the first job
+        return pool
+
+    def wake(self) -> None:
+        """A plan was queued: let the dispatcher look."""
+        with self._lock:
+            self._lock.notify_all()
+
+    def running(self) -> list[str]:
+        with self._lock:
+            return list(self._running)
+
+    def cancel(self, plan_id: str) -> str | None:
+        """Cancel ``plan_id``: a queued plan at once, a running one through its slot.
+
+        Returns the plan's status after the request (``None``: no such plan).
+        """
+        self._store.request_cancel(plan_id)
+        with self._lock:
+            job = self._running.get(plan_id)
+            if job is not None:
+                self._flags[job.slot] = 1
+                return "running"
+        plan = self._store.get_plan(plan_id)
+        if plan is None:
+            return None
+        if plan["status"] == "queued" and self._store.finish_plan(plan_id, "cancelled"):
+            self._hub.notify(f"plan:{plan_id}")
+            return "cancelled"
+        return str(plan["status"])
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Stop dispatching; ask running planners to stop; leave them to re-run on restart."""
+        with self._lock:
+            self._stopping = True
+            for job in self._running.values():
+                self._flags[job.slot] = 1
+            self._lock.notify_all()
+        deadline = time.monotonic() + timeout_s
+        for job in list(self._running.values()):
+            with contextlib.suppress(Exception):
+                job.future.result(timeout=max(0.0, deadline - time.monotonic()))
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        self._progress.put(None)
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+
+    # ------------------------------------------------------------- dispatch
+    def _free_slot(self) -> int | None:
+        used = {job.slot for job in self._running.values()}
+        return next((s for s in range(self._workers) if s not in used), None)
+
+    def _dispatch(self) -> None:
+        while True:
+            with self._lock:
+                if self._stopping:
+                    return
+                # Under the lock: a cancel either sees the job in _running or finds it
+                # still queued (start_plan refuses a plan whose cancel is requested).
+                started = self._free_slot() is not None and self._start_next()
+                if not started:
+                    self._lock.wait(timeout=1.0)
+                    self._check_deadlines()
+
+    def _start_next(self) -> bool:
+        for plan_id in self._store.queued_plans():
+            row = self._store.start_plan(plan_id)
+            if row is None:
+                continue
+            self._hub.notify(f"plan:{plan_id}")
+            self._submit(plan_id, row["request"])
+            return True
+        return False
+
+    def _submit(self, plan_id: str, request: dict[str, Any]) -> None:
+        options = dict(request["options"])
+        slot = self._free_slot()
+        assert slot is not None and self._pool is not None
+        self._flags[slot] = 0
+        args = (self._plan_fn, slot, plan_id, request["start"], request["goal"], options)
+        try:
+            future = self._pool.submit(_run_job, *args)
+        except (BrokenProcessPool, RuntimeError):
+            self._pool = self._new_pool()
+            future = self._pool.submit(_run_job, *args)
+        now = time.monotonic()
+        deadline = now + hard_deadline_s(float(options["time_limit_s"])) + 10.0
+        self._running[plan_id] = _Running(plan_id, slot, future, self._pool, deadline)
+        future.add_done_callback(functools.partial(self._done, plan_id))
+
+    def _check_deadlines(self) -> None:
+        """Fail a job whose worker has not answered well past its hard deadline."""
+        now = time.monotonic()
+        for job in self._running.values():
+            if now > job.deadline_s and not job.future.done():
+                self._flags[job.slot] = 1
+                err = PlanningTimeout("the planner did not stop at its time limit")
+                if self._store.finish_plan(job.plan_id, "failed", error=problem_from_error(err)):
+                    self._hub.notify(f"plan:{job.plan_id}")
+
+    def _done(self, plan_id: str, future: Future[dict[str, Any]]) -> None:
+        with self._lock:
+            job = self._running.pop(plan_id, None)
+            stopping = self._stopping
+            self._lock.notify_all()
+        try:
+            outcome = future.result()
+        except BrokenProcessPool:
+            outcome = {"status": "crashed"}
+        except Exception as exc:  # the pool was shut down under the job
+            outcome = {"status": "crashed", "detail": repr(exc)}
+        if stopping and outcome["status"] != "succeeded":
+            return  # interrupted by shutdown: recovery runs it again at the next start
+        if outcome["status"] == "crashed":
+            self._replace_pool(job.pool if job else None)
+            failure = self._after_crash(plan_id)
+            if failure is None:
+                return
+            outcome = failure
+        self._store.finish_plan(
+            plan_id,
+            outcome["status"],
+            plan=outcome.get("plan"),
+            error=outcome.get("error"),
+            stats=outcome.get("stats"),
+        )
+        self._hub.notify(f"plan:{plan_id}")
+
+    def _replace_pool(self, broken: ProcessPoolExecutor | None) -> None:
+        with self._lock:
+            if broken is not None and broken is self._pool and not self._stopping:
+                broken.shutdown(wait=False, cancel_futures=False)
+                self._pool = self._new_pool()
+
+    def _after_crash(self, plan_id: str) -> dict[str, Any] | None:
+        """Re-queue a plan whose worker died (``None``), or its failure when out of tries."""
+        plan = self._store.get_plan(plan_id)
+        attempts = plan["attempts"] if plan else self._max_attempts
+        detail = f"the planning process died (attempt {attempts} of {self._max_attempts})"
+        if attempts < self._max_attempts and self._store.requeue_plan(plan_id, detail):
+            self._hub.notify(f"plan:{plan_id}")
+            self.wake()
+            return None
+        return {"status": "failed", "error": _internal(detail)}
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                item = self._progress.get(timeout=1.0)
+            except queue.Empty:
+                if self._stopping:
+                    return
+                continue
+            except (EOFError, OSError):
+                return
+            if item is None:
+                return
+            plan_id, report = item
+            try:
+                self._store.plan_progress(plan_id, report)
+            except Exception:
+                _log.exception("could not store progress of %s", plan_id)
+                continue
+            self._hub.notify(f"plan:{plan_id}")

@@ -1,0 +1,65 @@
+"""The robot as the service sees it: measured joint states, plan execution, stop.
+
+:class:`RobotBackend` is what :mod:`api.service.executions` drives; the bridge
+adapter (:mod:`api.service.bridge_robot`) implements it over the hardware bridge,
+for real devices and for the simulated ones alike.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
+
+__all__ = ["ExecutionOutcome", "ModuleReading", "RobotBackend", "RobotKind"]
+
+RobotKind = Literal["simulated", "hardware", "mixed", "none"]
+
+
+@dataclass(frozen=True)
+class ModuleReading:
+    """One module's six measured SLG angles (deg, AB..CD); ``None`` where unreadable."""
+
+    slg_deg: tuple[float | None, ...] | None
+    ok: bool
+    detail: str | None = None
+
+
+@dataclass(frozen=True)
+class ExecutionOutcome:
+    """How a plan execution ended: ``succeeded``, ``failed`` or ``aborted``, and why."""
+
+    status: Literal["succeeded", "failed", "aborted"]
+    error: dict[str, Any] | None = None
+
+
+class RobotBackend(Protocol):
+    """The modules the service drives."""
+
+    @property
+    def kind(self) -> RobotKind:
+        """Simulated devices, hardware, or both."""
+
+    @property
+    def module_ids(self) -> tuple[str, ...]:
+        """Every module the backend reaches."""
+
+    def read(self) -> dict[str, ModuleReading]:
+        """Measure every module's SLG angles now (a failed module reads ``ok=False``)."""
+
+    def execute(
+        self,
+        plan: dict[str, Any],
+        *,
+        on_step: Callable[[dict[str, Any]], None],
+        should_abort: Callable[[], bool],
+    ) -> ExecutionOutcome:
+        """Run ``plan`` to its end (blocking), calling ``on_step`` with each confirmed
+        step's journal entry (``"step"``: its index, plus what the bridge records) and
+        stopping every motor soon after ``should_abort`` turns true."""
+
+    def estop(self) -> dict[str, str | None]:
+        """Every relay of every module off now; module id -> ``None`` or why it failed."""
+
+    def close(self) -> None:
+        """Release ports and stop simulated devices."""

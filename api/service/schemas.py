@@ -1,0 +1,160 @@
+"""Request and response bodies of the HTTP API (one model per direction).
+
+Configurations travel as the configuration file's JSON (the topology schema);
+plans as the plan document (``topology.plan``). Angles are degrees, times seconds.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from api.service.problems import Problem, ProblemItem
+
+__all__ = [
+    "CancelPublic",
+    "ConfigurationPublic",
+    "ExecutionPublic",
+    "ExecutionRequest",
+    "HealthPublic",
+    "ModuleReadingPublic",
+    "PlanPublic",
+    "PlanRequest",
+    "PlanStatus",
+    "RobotPublic",
+    "StopPublic",
+    "ValidationPublic",
+]
+
+PlanStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+ExecutionStatus = Literal["queued", "running", "succeeded", "failed", "aborted", "interrupted"]
+ConfigurationRef = dict[str, Any] | str
+
+
+class _Request(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class PlanRequest(_Request):
+    """``POST /plans``: start and goal (a configuration, or the id of a stored one)."""
+
+    start: ConfigurationRef = Field(description="a configuration document or its id")
+    goal: ConfigurationRef = Field(description="a configuration document or its id")
+    planner: Literal["astar", "bfs"] = Field("astar", description="the search")
+    ompl_planner: str = Field("RRTConnect", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_]+$")
+    time_limit_s: float | None = Field(
+        None, gt=0, description="planning time limit (default: the service's)"
+    )
+    max_expansions: int | None = Field(None, ge=1, le=10_000_000)
+    seed: int = Field(0, ge=0, le=2**32 - 1)
+    match: Literal["renaming", "exact"] = Field(
+        "renaming", description="goal matched up to renaming modules, or by exact ids"
+    )
+
+
+class PlanPublic(BaseModel):
+    """``GET /plans/{id}``."""
+
+    id: str
+    status: PlanStatus
+    plan: dict[str, Any] | None = Field(description="the plan document once succeeded")
+    error: dict[str, Any] | None = Field(description="a problem object once failed")
+    stats: dict[str, Any] = Field(description="planner statistics (running: latest progress)")
+    attempts: int
+    cancel_requested: bool
+    created_at: float
+    updated_at: float
+
+
+class CancelPublic(BaseModel):
+    """``POST /plans/{id}/cancel``: the status after the request."""
+
+    id: str
+    status: PlanStatus
+    cancel_requested: bool
+
+
+class ConfigurationPublic(BaseModel):
+    """A stored configuration."""
+
+    id: str
+    key: str | None = Field(description="canonical key: equal up to renaming modules")
+    configuration: dict[str, Any]
+
+
+class ValidationPublic(BaseModel):
+    """``POST /configurations/validate``: every problem, each with its place."""
+
+    valid: bool
+    key: str | None
+    errors: list[ProblemItem]
+
+
+class ExecutionRequest(_Request):
+    """``POST /executions``."""
+
+    plan_id: str = Field(min_length=1, max_length=64)
+
+
+class ExecutionPublic(BaseModel):
+    """``GET /executions/{id}``."""
+
+    id: str
+    plan_id: str
+    status: ExecutionStatus
+    modules: list[str]
+    steps_total: int
+    steps_done: int
+    last_confirmed_step: int | None
+    journal: list[dict[str, Any]]
+    error: dict[str, Any] | None
+    abort_requested: bool
+    created_at: float
+    updated_at: float
+
+
+class StopPublic(BaseModel):
+    """``POST /estop``: what was stopped."""
+
+    stopped: list[str] = Field(description="modules whose relays were switched off")
+    failed: dict[str, str] = Field(description="modules that could not be reached, and why")
+    aborted_executions: list[str]
+
+
+class ModuleReadingPublic(BaseModel):
+    """One module's measured SLG angles (degrees, AB AC AD BC BD CD)."""
+
+    slg_deg: list[float | None] | None
+    ok: bool
+    detail: str | None = None
+
+
+class RobotPublic(BaseModel):
+    """``GET /robot``."""
+
+    modules: dict[str, ModuleReadingPublic]
+    configuration: dict[str, Any] | None = Field(
+        description="topology from the execution journal, joint states as measured"
+    )
+    topology_source: str
+    last_execution: str | None
+    busy_modules: list[str]
+
+
+class HealthPublic(BaseModel):
+    """``GET /health``."""
+
+    status: Literal["ok", "degraded"]
+    version: str
+    schema_version: int
+    modules: list[str]
+    robot: Literal["simulated", "hardware", "mixed", "none"]
+    planning: dict[str, int]
+    problems: list[str]
+
+
+PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
+    code: {"model": Problem, "content": {"application/problem+json": {}}}
+    for code in (400, 404, 409, 422)
+}

@@ -1,0 +1,126 @@
+"""Deployment settings of the planner service, built once at start-up (never at import).
+
+A :class:`ServiceSettings` says where the database lives, where the server listens,
+which token guards the routes that move the robot and which modules it drives.
+:meth:`ServiceSettings.check` refuses what would be unsafe: listening beyond the
+loopback interface without a token.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from topology.errors import InputError
+
+__all__ = [
+    "DEFAULT_DB_PATH",
+    "DEFAULT_HOST",
+    "DEFAULT_PORT",
+    "ServiceSettings",
+    "is_loopback",
+    "parse_module_list",
+]
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8000
+DEFAULT_DB_PATH = Path("modur.sqlite3")
+_MODULE_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+def is_loopback(host: str) -> bool:
+    """True when ``host`` names only the loopback interface (``localhost``, 127/8, ::1)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def parse_module_list(text: str, *, where: str = "--sim") -> tuple[str, ...]:
+    """``"m1,m2"`` -> ``("m1", "m2")``; empty items, duplicates and odd characters are errors."""
+    ids = tuple(part.strip() for part in text.split(","))
+    for i, module_id in enumerate(ids):
+        if not _MODULE_ID.match(module_id):
+            raise InputError(
+                f"{where}: item {i + 1} {module_id!r} is not a module id "
+                "(1 to 64 letters, digits, '_', '.', '-')"
+            )
+    duplicates = sorted({m for m in ids if ids.count(m) > 1})
+    if duplicates:
+        raise InputError(f"{where}: module ids named twice: {', '.join(duplicates)}")
+    return ids
+
+
+@dataclass(frozen=True, kw_only=True)
+class ServiceSettings:
+    """What one service instance needs to run.
+
+    Attributes:
+        db_path: the SQLite file (created when missing; WAL mode, one file plus its
+            ``-wal``/``-shm`` companions).
+        host, port: where uvicorn listens (``port`` 0: any free port).
+        token: the bearer token required by the routes that move or stop the robot;
+            ``None`` leaves them open, which :meth:`check` allows on loopback only.
+        sim_modules: module ids of simulated devices to serve; empty with no
+            ``hardware`` means the paper's example modules.
+        hardware: module id -> serial port of a real device.
+        workers: planning processes (at least 1).
+        default_time_limit_s, max_time_limit_s: a plan request's time limit when it
+            names none, and the largest it may name.
+        max_attempts: how often a plan interrupted by a restart is run before it is
+            marked failed.
+        start_tolerance_deg: how far a measured SLG angle may be from the plan's start
+            state before an execution is refused.
+    """
+
+    db_path: Path = DEFAULT_DB_PATH
+    host: str = DEFAULT_HOST
+    port: int = DEFAULT_PORT
+    token: str | None = None
+    sim_modules: tuple[str, ...] = ()
+    hardware: dict[str, str] = field(default_factory=dict)
+    workers: int = 1
+    default_time_limit_s: float = 60.0
+    max_time_limit_s: float = 3600.0
+    max_attempts: int = 2
+    start_tolerance_deg: float = 9.0
+
+    def check(self) -> ServiceSettings:
+        """Return ``self`` when the settings are usable.
+
+        Raises:
+            InputError: beyond-loopback host without a token, a bad port, worker count,
+                limit or module list.
+        """
+        if not is_loopback(self.host) and not self.token:
+            raise InputError(
+                f"--host {self.host}: refusing to listen beyond loopback without a token "
+                "(set MODUR_TOKEN or --token-file, or listen on 127.0.0.1)"
+            )
+        if self.token is not None and len(self.token) < 8:
+            raise InputError("token: at least 8 characters")
+        if not 0 <= self.port <= 65535:
+            raise InputError(f"--port {self.port}: must be in [0, 65535]")
+        if self.workers < 1:
+            raise InputError(f"workers {self.workers}: at least 1")
+        if self.max_attempts < 1:
+            raise InputError(f"max_attempts {self.max_attempts}: at least 1")
+        for name in ("default_time_limit_s", "max_time_limit_s", "start_tolerance_deg"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0:
+                raise InputError(f"{name} {value}: must be a positive number")
+        if self.default_time_limit_s > self.max_time_limit_s:
+            raise InputError("default_time_limit_s is larger than max_time_limit_s")
+        both = sorted(set(self.sim_modules) & set(self.hardware))
+        if both:
+            raise InputError(f"modules named both simulated and hardware: {', '.join(both)}")
+        return self
+
+    def with_(self, **changes: object) -> ServiceSettings:
+        """A copy with ``changes`` applied (and checked)."""
+        return replace(self, **changes).check()  # type: ignore[arg-type]

@@ -1,0 +1,550 @@
+"""The service's durable state: one SQLite file in WAL mode.
+
+Tables: configurations, plans, executions, their journals, the events streamed to
+clients, the robot's last known state and the Idempotency-Key records. A write is
+committed (``synchronous=FULL``) before the request that caused it is answered, so a
+restart, even after ``kill -9``, loses nothing that was acknowledged.
+
+The schema is versioned with ``PRAGMA user_version``; :data:`SCHEMA_VERSION` is the
+version this code writes, and a newer file is refused rather than misread. Each
+thread gets its own connection; JSON columns hold text.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sqlite3
+import threading
+import time
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from topology.errors import InputError
+
+__all__ = [
+    "EXECUTION_ACTIVE",
+    "EXECUTION_TERMINAL",
+    "PLAN_ACTIVE",
+    "PLAN_TERMINAL",
+    "SCHEMA_VERSION",
+    "EventRow",
+    "IdempotencyRecord",
+    "Store",
+    "new_id",
+]
+
+SCHEMA_VERSION = 1
+PLAN_ACTIVE = ("queued", "running")
+PLAN_TERMINAL = ("succeeded", "failed", "cancelled")
+EXECUTION_ACTIVE = ("queued", "running")
+EXECUTION_TERMINAL = ("succeeded", "failed", "aborted", "interrupted")
+
+_SCHEMA_V1 = """
+CREATE TABLE configurations (
+    id TEXT PRIMARY KEY, key TEXT, body TEXT NOT NULL, created_at REAL NOT NULL);
+CREATE TABLE plans (
+    id TEXT PRIMARY KEY, status TEXT NOT NULL, request TEXT NOT NULL,
+    plan TEXT, error TEXT, stats TEXT NOT NULL DEFAULT '{}',
+    attempts INTEGER NOT NULL DEFAULT 0, cancel_requested INTEGER NOT NULL DEFAULT 0,
+    replay TEXT, preview TEXT,
+    created_at REAL NOT NULL, started_at REAL, finished_at REAL, updated_at REAL NOT NULL);
+CREATE INDEX plans_by_status ON plans (status, created_at);
+CREATE TABLE executions (
+    id TEXT PRIMARY KEY, plan_id TEXT NOT NULL REFERENCES plans (id),
+    status TEXT NOT NULL, modules TEXT NOT NULL, steps_total INTEGER NOT NULL,
+    steps_done INTEGER NOT NULL DEFAULT 0, last_confirmed_step INTEGER,
+    error TEXT, abort_requested INTEGER NOT NULL DEFAULT 0,
+    created_at REAL NOT NULL, started_at REAL, finished_at REAL, updated_at REAL NOT NULL);
+CREATE INDEX executions_by_status ON executions (status);
+CREATE TABLE journal (
+    execution_id TEXT NOT NULL REFERENCES executions (id), seq INTEGER NOT NULL,
+    entry TEXT NOT NULL, at REAL NOT NULL, PRIMARY KEY (execution_id, seq));
+CREATE TABLE events (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, topic TEXT NOT NULL, event TEXT NOT NULL,
+    data TEXT NOT NULL, at REAL NOT NULL);
+CREATE INDEX events_by_topic ON events (topic, id);
+CREATE TABLE robot (name TEXT PRIMARY KEY, value TEXT NOT NULL, updated_at REAL NOT NULL);
+CREATE TABLE idempotency (
+    key TEXT PRIMARY KEY, fingerprint TEXT NOT NULL, state TEXT NOT NULL,
+    status INTEGER, headers TEXT, body BLOB, created_at REAL NOT NULL);
+"""
+_MIGRATIONS = {1: _SCHEMA_V1}
+
+
+def new_id(prefix: str) -> str:
+    """A fresh resource id such as ``plan_1f0c...`` (prefix, underscore, 20 hex digits)."""
+    return f"{prefix}_{uuid.uuid4().hex[:20]}"
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, allow_nan=False, separators=(",", ":"))
+
+
+def _loads(text: str | None) -> Any:
+    return None if text is None else json.loads(text)
+
+
+@dataclass(frozen=True)
+class EventRow:
+    """One stored event: its global id (the SSE id), name and JSON data."""
+
+    id: int
+    event: str
+    data: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class IdempotencyRecord:
+    """A finished request's response, replayed for a repeated Idempotency-Key."""
+
+    fingerprint: str
+    state: Literal["pending", "done"]
+    status: int | None
+    headers: dict[str, str]
+    body: bytes
+
+
+class Store:
+    """The SQLite database at ``path`` (created and migrated on open).
+
+    Raises:
+        InputError: the file is not a database, or its schema is newer than this code.
+    """
+
+    def __init__(self, path: Path, *, synchronous: str = "FULL") -> None:
+        self.path = Path(path)
+        self._synchronous = synchronous
+        self._local = threading.local()
+        self._all: list[sqlite3.Connection] = []
+        self._lock = threading.Lock()
+        self._migrate()
+
+    # ------------------------------------------------------------ plumbing
+    def _conn(self) -> sqlite3.Connection:
+        conn: sqlite3.Connection | None = getattr(self._local, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute(f"PRAGMA synchronous={self._synchronous}")
+            conn.execute("PRAGMA foreign_keys=ON")
+            self._local.conn = conn
+            with self._lock:
+                self._all.append(conn)
+        return conn
+
+    @contextlib.contextmanager
+    def _tx(self) -> Iterator[sqlite3.Connection]:
+        conn = self._conn()
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            yield conn
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+        conn.execute("COMMIT")
+
+    def _migrate(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            conn = self._conn()
+            version = conn.execute("PRAGMA user_version").fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            raise InputError(f"{self.path}: not a MODUR database ({exc})") from exc
+        if version > SCHEMA_VERSION:
+            raise InputError(
+                f"{self.path}: database schema version {version} is newer than this "
+                f"software's {SCHEMA_VERSION}; upgrade MODUR"
+            )
+        for target in range(version + 1, SCHEMA_VERSION + 1):
+            with self._tx() as c:
+                for statement in _MIGRATIONS[target].split(";"):
+                    if statement.strip():
+                        c.execute(statement)
+                c.execute(f"PRAGMA user_version={target}")
+
+    def close(self) -> None:
+        """Close every thread's connection (the store is unusable afterwards)."""
+        with self._lock:
+            for conn in self._all:
+                with contextlib.suppress(sqlite3.Error):
+                    conn.close()
+            self._all.clear()
+        self._local = threading.local()
+
+    def schema_version(self) -> int:
+        return int(self._conn().execute("PRAGMA user_version").fetchone()[0])
+
+    # ------------------------------------------------------ configurations
+    def add_configuration(self, body: dict[str, Any], key: str | None) -> str:
+        config_id = new_id("cfg")
+        with self._tx() as c:
+            c.execute(
+                "INSERT INTO configurations VALUES (?, ?, ?, ?)",
+                (config_id, key, _dumps(body), time.time()),
+            )
+        return config_id
+
+    def get_configuration(self, config_id: str) -> dict[str, Any] | None:
+        row = (
+            self._conn()
+            .execute("SELECT * FROM configurations WHERE id = ?", (config_id,))
+            .fetchone()
+        )
+        if row is None:
+            return None
+        return {"id": row["id"], "key": row["key"], "configuration": _loads(row["body"])}
+
+    # --------------------------------------------------------------- plans
+    def create_plan(self, request: dict[str, Any]) -> str:
+        plan_id = new_id("plan")
+        now = time.time()
+        with self._tx() as c:
+            c.execute(
+                "INSERT INTO plans (id, status, request, created_at, updated_at) "
+                "VALUES (?, 'queued', ?, ?, ?)",
+                (plan_id, _dumps(request), now, now),
+            )
+            self._event(c, f"plan:{plan_id}", "status", {"status": "queued"})
+        return plan_id
+
+    def get_plan(self, plan_id: str, *, with_request: bool = False) -> dict[str, Any] | None:
+        cols = "id, status, plan, error, stats, attempts, cancel_requested, created_at, "
+        cols += "started_at, finished_at, updated_at" + (", request" if with_request else "")
+        row = self._conn().execute(f"SELECT {cols} FROM plans WHERE id = ?", (plan_id,)).fetchone()
+        if row is None:
+            return None
+        out = dict(row)
+        for name in ("plan", "error", "stats") + (("request",) if with_request else ()):
+            out[name] = _loads(out[name])
+        out["cancel_requested"] = bool(out["cancel_requested"])
+        return out
+
+    def plan_json(self, plan_id: str) -> str | None:
+        """The stored plan document as JSON text (no parse, for fast responses)."""
+        row = self._conn().execute("SELECT plan FROM plans WHERE id = ?", (plan_id,)).fetchone()
+        return None if row is None else row[0]
+
+    def queued_plans(self) -> list[str]:
+        rows = self._conn().execute(
+            "SELECT id FROM plans WHERE status = 'queued' ORDER BY created_at, id"
+        )
+        return [r[0] for r in rows]
+
+    def start_plan(self, plan_id: str) -> dict[str, Any] | None:
+        """queued -> running (counting the attempt); ``None`` when it is not queued."""
+        now = time.time()
+        with self._tx() as c:
+            cur = c.execute(
+                "UPDATE plans SET status = 'running', attempts = attempts + 1, started_at = ?, "
+                "updated_at = ? WHERE id = ? AND status = 'queued' AND cancel_requested = 0",
+                (now, now, plan_id),
+            )
+            if cur.rowcount != 1:
+                return None
+            self._event(c, f"plan:{plan_id}", "status", {"status": "running"})
+        return self.get_plan(plan_id, with_request=True)
+
+    def finish_plan(
+        self,
+        plan_id: str,
+        status: str,
+        *,
+        plan: dict[str, Any] | None = None,
+        error: dict[str, Any] | None = None,
+        stats: dict[str, Any] | None = None,
+    ) -> bool:
+        """An active plan reaches ``status`` (a terminal one); False if it was not active."""
+        assert status in PLAN_TERMINAL, status
+        now = time.time()
+        with self._tx() as c:
+            cur = c.execute(
+                "UPDATE plans SET status = ?, plan = ?, error = ?, "
+                "stats = COALESCE(?, stats), finished_at = ?, updated_at = ? "
+                "WHERE id = ? AND status IN ('queued', 'running')",
+                (
+                    status,
+                    None if plan is None else _dumps(plan),
+                    None if error is None else _dumps(error),
+                    None if stats is None else _dumps(stats),
+                    now,
+                    now,
+                    plan_id,
+                ),
+            )
+            if cur.rowcount != 1:
+                return False
+            data: dict[str, Any] = {"status": status}
+            if error is not None:
+                data["error"] = error
+            self._event(c, f"plan:{plan_id}", "status", data)
+        return True
+
+    def plan_progress(self, plan_id: str, progress: dict[str, Any]) -> None:
+        """Record a progress report: an event, and the plan's running stats."""
+        with self._tx() as c:
+            c.execute(
+                "UPDATE plans SET stats = ?, updated_at = ? WHERE id = ? AND status = 'running'",
+                (_dumps(progress), time.time(), plan_id),
+            )
+            self._event(c, f"plan:{plan_id}", "progress", progress)
+
+    def request_cancel(self, plan_id: str) -> None:
+        with self._tx() as c:
+            c.execute(
+                "UPDATE plans SET cancel_requested = 1, updated_at = ? "
+                "WHERE id = ? AND status IN ('queued', 'running')",
+                (time.time(), plan_id),
+            )
+
+    def recover_plans(self, max_attempts: int) -> tuple[list[str], list[str]]:
+        """After a restart: re-queue plans that were running, or fail them when their
+        attempts are used up or a cancel was pending. Returns (re-queued, failed)."""
+        requeued: list[str] = []
+        failed: list[str] = []
+        rows = self._conn().execute(
+            "SELECT id, status, attempts, cancel_requested FROM plans "
+            "WHERE status IN ('queued', 'running') ORDER BY created_at"
+        )
+        for row in list(rows):
+            if row["cancel_requested"]:
+                self.finish_plan(row["id"], "cancelled")
+            elif row["status"] == "running" and row["attempts"] >= max_attempts:
+                reason = (
+                    f"interrupted by a service restart after {row['attempts']} attempt(s); "
+                    "not run again"
+                )
+                self.finish_plan(row["id"], "failed", error=_restart_error(reason, row["attempts"]))
+                failed.append(row["id"])
+            elif row["status"] == "running":
+                with self._tx() as c:
+                    c.execute(
+                        "UPDATE plans SET status = 'queued', updated_at = ? WHERE id = ?",
+                        (time.time(), row["id"]),
+                    )
+                    self._event(
+                        c,
+                        f"plan:{row['id']}",
+                        "status",
+                        {"status": "queued", "reason": "service restarted; running again"},
+                    )
+                requeued.append(row["id"])
+            else:
+                requeued.append(row["id"])
+        return requeued, failed
+
+    def requeue_plan(self, plan_id: str, reason: str) -> bool:
+        """A running plan goes back to the queue (its worker died); False if not running."""
+        with self._tx() as c:
+            cur = c.execute(
+                "UPDATE plans SET status = 'queued', updated_at = ? "
+                "WHERE id = ? AND status = 'running' AND cancel_requested = 0",
+                (time.time(), plan_id),
+            )
+            if cur.rowcount != 1:
+                return False
+            self._event(c, f"plan:{plan_id}", "status", {"status": "queued", "reason": reason})
+        return True
+
+    def cache_artifact(self, plan_id: str, name: Literal["replay", "preview"], text: str) -> None:
+        with self._tx() as c:
+            c.execute(f"UPDATE plans SET {name} = ? WHERE id = ?", (text, plan_id))
+
+    def artifact(self, plan_id: str, name: Literal["replay", "preview"]) -> str | None:
+        row = self._conn().execute(f"SELECT {name} FROM plans WHERE id = ?", (plan_id,)).fetchone()
+        return None if row is None else row[0]
+
+    # -------------------------------------------------------------- events
+    def _event(self, c: sqlite3.Connection, topic: str, event: str, data: dict[str, Any]) -> int:
+        cur = c.execute(
+            "INSERT INTO events (topic, event, data, at) VALUES (?, ?, ?, ?)",
+            (topic, event, _dumps(data), time.time()),
+        )
+        return int(cur.lastrowid or 0)
+
+    def add_event(self, topic: str, event: str, data: dict[str, Any]) -> int:
+        with self._tx() as c:
+            return self._event(c, topic, event, data)
+
+    def events_after(self, topic: str, after_id: int, limit: int = 500) -> list[EventRow]:
+        rows = self._conn().execute(
+            "SELECT id, event, data FROM events WHERE topic = ? AND id > ? ORDER BY id LIMIT ?",
+            (topic, after_id, limit),
+        )
+        return [EventRow(r[0], r[1], json.loads(r[2])) for r in rows]
+
+    # ---------------------------------------------------------- executions
+    def create_execution(self, plan_id: str, modules: list[str], steps_total: int) -> str:
+        execution_id = new_id("exec")
+        now = time.time()
+        with self._tx() as c:
+            c.execute(
+                "INSERT INTO executions (id, plan_id, status, modules, steps_total, "
+                "created_at, updated_at) VALUES (?, ?, 'queued', ?, ?, ?, ?)",
+                (execution_id, plan_id, _dumps(modules), steps_total, now, now),
+            )
+            self._event(c, f"execution:{execution_id}", "status", {"status": "queued"})
+        return execution_id
+
+    def get_execution(self, execution_id: str) -> dict[str, Any] | None:
+        row = (
+            self._conn()
+            .execute("SELECT * FROM executions WHERE id = ?", (execution_id,))
+            .fetchone()
+        )
+        if row is None:
+            return None
+        out = dict(row)
+        out["modules"] = _loads(out["modules"])
+        out["error"] = _loads(out["error"])
+        out["abort_requested"] = bool(out["abort_requested"])
+        out["journal"] = self.journal(execution_id)
+        return out
+
+    def journal(self, execution_id: str) -> list[dict[str, Any]]:
+        rows = self._conn().execute(
+            "SELECT entry FROM journal WHERE execution_id = ? ORDER BY seq", (execution_id,)
+        )
+        return [json.loads(r[0]) for r in rows]
+
+    def set_execution_status(
+        self, execution_id: str, status: str, *, error: dict[str, Any] | None = None
+    ) -> bool:
+        """Move an active execution to ``status``; False when it had already finished."""
+        now = time.time()
+        terminal = status in EXECUTION_TERMINAL
+        with self._tx() as c:
+            cur = c.execute(
+                "UPDATE executions SET status = ?, error = COALESCE(?, error), updated_at = ?, "
+                "started_at = CASE WHEN ? = 'running' THEN ? ELSE started_at END, "
+                "finished_at = CASE WHEN ? THEN ? ELSE finished_at END "
+                "WHERE id = ? AND status IN ('queued', 'running')",
+                (
+                    status,
+                    None if error is None else _dumps(error),
+                    now,
+                    status,
+                    now,
+                    terminal,
+                    now,
+                    execution_id,
+                ),
+            )
+            if cur.rowcount != 1:
+                return False
+            data: dict[str, Any] = {"status": status}
+            if error is not None:
+                data["error"] = error
+            self._event(c, f"execution:{execution_id}", "status", data)
+        return True
+
+    def confirm_step(self, execution_id: str, entry: dict[str, Any]) -> int:
+        """Journal a confirmed step (``entry["step"]``: its index); returns steps done."""
+        with self._tx() as c:
+            seq = c.execute(
+                "SELECT COUNT(*) FROM journal WHERE execution_id = ?", (execution_id,)
+            ).fetchone()[0]
+            c.execute(
+                "INSERT INTO journal VALUES (?, ?, ?, ?)",
+                (execution_id, seq, _dumps(entry), time.time()),
+            )
+            c.execute(
+                "UPDATE executions SET steps_done = ?, last_confirmed_step = ?, updated_at = ? "
+                "WHERE id = ?",
+                (seq + 1, entry.get("step", seq), time.time(), execution_id),
+            )
+            self._event(c, f"execution:{execution_id}", "step", entry)
+        return int(seq) + 1
+
+    def request_abort(self, execution_id: str) -> None:
+        with self._tx() as c:
+            c.execute(
+                "UPDATE executions SET abort_requested = 1, updated_at = ? WHERE id = ?",
+                (time.time(), execution_id),
+            )
+
+    def active_executions(self) -> list[dict[str, Any]]:
+        rows = self._conn().execute(
+            "SELECT id FROM executions WHERE status IN ('queued', 'running')"
+        )
+        return [e for r in list(rows) if (e := self.get_execution(r[0])) is not None]
+
+    def last_execution_id(self) -> str | None:
+        row = (
+            self._conn()
+            .execute("SELECT id FROM executions ORDER BY created_at DESC, rowid DESC LIMIT 1")
+            .fetchone()
+        )
+        return None if row is None else str(row[0])
+
+    # --------------------------------------------------------------- robot
+    def robot_value(self, name: str) -> Any:
+        row = self._conn().execute("SELECT value FROM robot WHERE name = ?", (name,)).fetchone()
+        return None if row is None else json.loads(row[0])
+
+    def set_robot_value(self, name: str, value: Any) -> None:
+        with self._tx() as c:
+            c.execute(
+                "INSERT INTO robot VALUES (?, ?, ?) ON CONFLICT (name) DO UPDATE "
+                "SET value = excluded.value, updated_at = excluded.updated_at",
+                (name, _dumps(value), time.time()),
+            )
+
+    # --------------------------------------------------------- idempotency
+    def idempotency_begin(self, key: str, fingerprint: str) -> IdempotencyRecord | None:
+        """Claim ``key`` for a new request (``None``), or return the existing record."""
+        with self._tx() as c:
+            row = c.execute("SELECT * FROM idempotency WHERE key = ?", (key,)).fetchone()
+            if row is None:
+                c.execute(
+                    "INSERT INTO idempotency (key, fingerprint, state, created_at) "
+                    "VALUES (?, ?, 'pending', ?)",
+                    (key, fingerprint, time.time()),
+                )
+                return None
+        return IdempotencyRecord(
+            fingerprint=row["fingerprint"],
+            state=row["state"],
+            status=row["status"],
+            headers=_loads(row["headers"]) or {},
+            body=bytes(row["body"] or b""),
+        )
+
+    def idempotency_finish(
+        self, key: str, status: int, headers: dict[str, str], body: bytes
+    ) -> None:
+        with self._tx() as c:
+            c.execute(
+                "UPDATE idempotency SET state = 'done', status = ?, headers = ?, body = ? "
+                "WHERE key = ?",
+                (status, _dumps(headers), body, key),
+            )
+
+    def idempotency_release(self, key: str) -> None:
+        """Forget a pending claim (its request failed before any effect)."""
+        with self._tx() as c:
+            c.execute("DELETE FROM idempotency WHERE key = ? AND state = 'pending'", (key,))
+
+    def idempotency_clear_pending(self, *, older_than_s: float = 0.0) -> int:
+        """Drop claims whose requests never answered (at start-up: the process died)."""
+        with self._tx() as c:
+            cur = c.execute(
+                "DELETE FROM idempotency WHERE state = 'pending' AND created_at <= ?",
+                (time.time() - older_than_s,),
+            )
+            return int(cur.rowcount)
+
+
+def _restart_error(reason: str, attempts: int) -> dict[str, Any]:
+    return {
+        "type": "https://modur.dev/problems/interrupted",
+        "title": "Interrupted",
+        "status": 500,
+        "detail": reason,
+        "code": "interrupted",
+        "attempts": attempts,
+    }
