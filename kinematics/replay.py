@@ -1,0 +1,344 @@
+"""The plan replay simulator: a plan is trusted only once this has found nothing wrong.
+
+:func:`replay` steps through a :class:`~topology.plan.PlanDocument` with its own
+geometry (it shares no code with the planner's search and ignores the plan's own
+flags and statistics). Between consecutive waypoints every module's SLG angles become
+pose parameters for its current input connector (:func:`slg_to_pose`), are
+interpolated in pose space (:func:`interpolate_poses`) so finely that no SLG moves
+more than ``max_step_rad`` between samples, and the SLG angles are derived again at
+every sample. At every sample it checks:
+
+* every module constraint (``edge_range``, ``clearance``, ``crossing``,
+  ``handedness``) and, at each waypoint, that the six angles form a shape
+  (``consistency``);
+* collisions between modules and with the base plane (``collision``, ``base``);
+* that every locked loop stays closed (``closure``);
+* SLG speeds within the motion model (``slg_rate``).
+
+Before a transition's connection is made: both connectors free (``connector_busy``),
+the faces aligned (``alignment``) at the deflection the plan claims
+(``deflection``); the connection it releases must exist and be locked
+(``not_connected``, ``not_locked``), and every module must still hang from a dock
+afterwards (``unlinked``). The next step may not start before ``connect_s +
+release_s`` have passed (``timing``). At the end the state must match the goal
+(``goal``, up to renaming modules by default).
+
+Times count from the plan start; between waypoints the samples are spread evenly in
+time. Waypoint times are the moments the listed SLG angles are reached.
+
+Raises ConfigurationFormatError or StructureError when the plan's start or goal is
+not a configuration at all (naming which); a plan that is merely wrong is reported.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, Final
+
+import numpy as np
+
+from kinematics._types import FloatArray
+from kinematics.constants import SLG_NAMES, TABLE_I, ModuleGeometry
+from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
+from kinematics.module import pose_to_slg, slg_to_pose
+from kinematics.motion import DEFAULT_MOTION, MotionModel
+from kinematics.replay_bodies import BodyModel
+from kinematics.replay_checks import (
+    Found,
+    check_closure,
+    check_collisions,
+    check_constraints,
+    check_rates,
+    earliest,
+)
+from kinematics.replay_events import ConnectionEvents
+from kinematics.replay_geometry import world_frames, world_frames_from_poses
+from kinematics.replay_goal import goal_violation
+from kinematics.replay_report import (
+    DEFAULT_TOLERANCES,
+    CheckResult,
+    ReplayReport,
+    ReplayTolerances,
+    StepReport,
+    TraceSegment,
+    Violation,
+)
+from topology.configuration import Configuration
+from topology.convert import configuration_from_document
+from topology.document import document_from_data
+from topology.errors import ConfigurationFormatError, StructureError
+from topology.plan import PlanDocument, PlanStep, Waypoint
+from topology.units import deg_to_rad
+
+__all__ = ["DEFAULT_MAX_STEP_RAD", "load_configuration", "replay"]
+
+DEFAULT_MAX_STEP_RAD: Final = math.radians(0.5)
+"""Largest change of any SLG between two samples (0.5 deg: under 1 mm at a face)."""
+_MAX_SAMPLES: Final = 100_000
+
+
+def load_configuration(data: Mapping[str, Any], *, where: str) -> Configuration:
+    """A plan's start or goal as a configuration; errors name ``where``.
+
+    Raises:
+        ConfigurationFormatError: not a configuration document.
+        StructureError: structural problems (listed, with ``where`` in each path).
+    """
+    try:
+        return configuration_from_document(document_from_data(dict(data)))
+    except ConfigurationFormatError as exc:
+        raise ConfigurationFormatError(f"plan {where}: {exc}") from exc
+    except StructureError as exc:
+        problems = [f"{where}.{p}" if p.startswith("$") else p for p in exc.problems]
+        raise StructureError(f"plan {where}: {exc}", problems) from exc
+
+
+def replay(
+    plan: PlanDocument,
+    *,
+    motion: MotionModel = DEFAULT_MOTION,
+    limits: ConstraintLimits = DEFAULT_LIMITS,
+    max_step_rad: float = DEFAULT_MAX_STEP_RAD,
+    tolerances: ReplayTolerances = DEFAULT_TOLERANCES,
+    bodies: BodyModel | None = None,
+    up_to_renaming: bool = True,
+    geometry: ModuleGeometry = TABLE_I,
+) -> ReplayReport:
+    """Replay ``plan`` and report, per step, ok or the first violation.
+
+    Args:
+        plan: the plan document (start, goal, steps).
+        motion: the SLG rate and the connector times the plan must respect.
+        limits: the module constraints.
+        max_step_rad: largest SLG change between two samples (> 0).
+        tolerances: closure, alignment, rate slack, goal tolerances.
+        bodies: the collision body model (default: contact and base tolerances from
+            ``tolerances``).
+        up_to_renaming: compare the final state with the goal up to renaming modules.
+
+    Returns:
+        A :class:`ReplayReport`; ``report.ok`` is True when nothing is wrong.
+
+    Raises:
+        ValueError: ``max_step_rad`` not positive.
+        ConfigurationFormatError, StructureError: see :func:`load_configuration`.
+    """
+    if not (math.isfinite(max_step_rad) and max_step_rad > 0):
+        raise ValueError(f"max_step_rad must be > 0, got {max_step_rad}")
+    if bodies is None:
+        bodies = BodyModel(
+            contact_mm=tolerances.contact_mm, base_tol_mm=tolerances.base_mm, geometry=geometry
+        )
+    sim = _Simulator(
+        load_configuration(plan.start, where="start"),
+        motion=motion,
+        limits=limits,
+        max_step_rad=max_step_rad,
+        tolerances=tolerances,
+        bodies=bodies,
+        geometry=geometry,
+    )
+    goal = load_configuration(plan.goal, where="goal")
+    start = CheckResult(sim.check_start())
+    steps = [sim.run_step(i, step) for i, step in enumerate(plan.steps)]
+    reached = goal_violation(
+        sim.state, goal, t_s=sim.t_free, tol_rad=tolerances.goal_rad, up_to_renaming=up_to_renaming
+    )
+    if reached is not None and steps and steps[-1].ok:
+        last = steps[-1]
+        steps[-1] = StepReport(
+            last.index, last.kind, last.t_start_s, last.t_end_s, last.samples, reached
+        )
+    return ReplayReport(
+        start, tuple(steps), CheckResult(reached), sim.state.module_ids, tuple(sim.trace)
+    )
+
+
+class _Simulator:
+    """The replay state: the configuration reached so far and the time."""
+
+    def __init__(
+        self,
+        start: Configuration,
+        *,
+        motion: MotionModel,
+        limits: ConstraintLimits,
+        max_step_rad: float,
+        tolerances: ReplayTolerances,
+        bodies: BodyModel,
+        geometry: ModuleGeometry,
+    ) -> None:
+        self.state = start
+        self.motion, self.limits, self.max_step = motion, limits, max_step_rad
+        self.tol, self.bodies, self.geometry = tolerances, bodies, geometry
+        self.t_last = 0.0
+        self.t_free = 0.0
+        self.trace: list[TraceSegment] = []
+
+    # --- the start ---------------------------------------------------------------------
+    def check_start(self) -> Violation | None:
+        times = np.zeros(1)
+        slg = np.asarray(self.state.slg_rad)[None]
+        found = self._waypoint_problems(
+            0.0, {m: slg[0, i] for i, m in enumerate(self.state.module_ids)}
+        )
+        world = world_frames(self.state.topology, slg, geometry=self.geometry)
+        self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses))
+        geo = self._geometry_checks(times, world.poses, slg, pending=())
+        best = earliest([found, geo])
+        return None if best is None else best[1]
+
+    # --- one step ----------------------------------------------------------------------
+    def run_step(self, index: int, step: PlanStep) -> StepReport:
+        findings: list[Found | None] = []
+        t0 = step.waypoints[0].t_s
+        if t0 < self.t_free - self.tol.time_s:
+            findings.append(
+                (
+                    0,
+                    Violation(
+                        t_s=t0,
+                        constraint="timing",
+                        measured=self.t_free - t0,
+                        limit=0.0,
+                        unit="s",
+                        detail=f"step starts {self.t_free - t0:.3f} s before the previous step's "
+                        "connector changes are done",
+                    ),
+                )
+            )
+        events = ConnectionEvents(index, self.state.topology, step, self.tol)
+        t_start = t_prev = min(self.t_free, t0)
+        samples = 0
+        for wp in step.waypoints:
+            found, n = self._segment(index, wp, t_prev, events.pending)
+            findings.append(found)
+            samples += n
+            t_prev = wp.t_s
+        t_end = step.waypoints[-1].t_s
+        if step.kind == "transition":
+            new_state, changes, trace = events.apply(self.state, t_end, self.motion, self.geometry)
+            findings += changes
+            self.trace += trace
+            self.state = new_state
+            self.t_free = t_end + self.motion.connect_s + self.motion.release_s
+        else:
+            self.t_free = t_end
+        self.state = events.part_released(self.state, self.geometry)
+        self.t_last = t_end
+        best = _first_in_time(findings)
+        return StepReport(index, step.kind, t_start, t_end, samples, best)
+
+    def _segment(
+        self, index: int, wp: Waypoint, t0: float, pending: tuple[Any, ...]
+    ) -> tuple[Found | None, int]:
+        """Move from the current state to ``wp`` between ``t0`` and ``wp.t_s``."""
+        topo = self.state.topology
+        start = np.asarray(self.state.slg_rad)
+        target = start.copy()
+        unknown: Found | None = None
+        listed: dict[str, FloatArray] = {}
+        for module, angles in wp.slg_deg.items():
+            try:
+                i = topo.index_of(module)
+            except StructureError:
+                unknown = unknown or (
+                    0,
+                    Violation(
+                        t_s=wp.t_s,
+                        constraint="unknown_module",
+                        module=module,
+                        detail="a waypoint names a module the configuration does not have",
+                    ),
+                )
+                continue
+            target[i] = deg_to_rad(np.asarray(angles, dtype=np.float64))
+            listed[module] = target[i]
+        found = self._waypoint_problems(wp.t_s, listed)
+        times, poses, slg = self._sample(start, target, t0, wp.t_s)
+        self.trace.append(TraceSegment(index, topo, times, poses))
+        geo = self._geometry_checks(times, poses, slg, pending)
+        self.state = self.state.with_joint_states(target)
+        # the waypoint's own problems belong to its time, after the samples before it
+        best = earliest([geo, None if found is None else (len(times) - 1, found[1])])
+        return earliest([unknown, best]), len(times)
+
+    def _sample(
+        self, start: FloatArray, target: FloatArray, t0: float, t1: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Samples (S,), poses (S, N, 5) and SLG angles (S, N, 6) of one motion."""
+        topo = self.state.topology
+        inputs = [topo.input_connector(m) or "D" for m in topo.module_ids]
+        p0 = np.stack([slg_to_pose(start[i], c)[0] for i, c in enumerate(inputs)])
+        p1 = np.stack([slg_to_pose(target[i], c)[0] for i, c in enumerate(inputs)])
+        diff = p1 - p0
+        diff[:, [2, 4]] = (diff[:, [2, 4]] + np.pi) % (2 * np.pi) - np.pi
+        n = max(
+            2, math.ceil(float(np.max(np.abs(target - start), initial=0.0)) / self.max_step) + 1
+        )
+        while True:
+            s = np.linspace(0.0, 1.0, n)[:, None, None]
+            poses = p0[None] + s * diff[None]
+            slg = np.stack([pose_to_slg(poses[:, i], c) for i, c in enumerate(inputs)], axis=1)
+            step = float(np.max(np.abs(np.diff(slg, axis=0)), initial=0.0))
+            if step <= self.max_step * (1 + 1e-9) or n >= _MAX_SAMPLES:
+                break
+            n = min(_MAX_SAMPLES, math.ceil(n * step / self.max_step * 1.1) + 1)
+        unreached = list(topo.tree.unreached)
+        poses[:, unreached] = np.nan
+        return np.linspace(t0, t1, n), poses, slg
+
+    def _waypoint_problems(self, t_s: float, listed: Mapping[str, FloatArray]) -> Found | None:
+        """Listed angles out of range, or six angles that form no shape."""
+        lo = self.limits.delta_min_rad - self.limits.tol_rad
+        hi = self.limits.delta_max_rad + self.limits.tol_rad
+        topo = self.state.topology
+        for module, slg in listed.items():
+            k = int(np.argmax(np.maximum(lo - slg, slg - hi)))
+            if not lo <= slg[k] <= hi:
+                limit = self.limits.delta_min_rad if slg[k] < lo else self.limits.delta_max_rad
+                return 0, Violation(
+                    t_s=t_s,
+                    constraint="edge_range",
+                    module=module,
+                    slg=SLG_NAMES[k],
+                    measured=float(slg[k]),
+                    limit=limit,
+                    unit="rad",
+                    detail="waypoint angle out of the SLG range",
+                )
+            _, residual = slg_to_pose(slg, topo.input_connector(module) or "D")
+            if float(residual) > self.tol.consistency_rad:
+                return 0, Violation(
+                    t_s=t_s,
+                    constraint="consistency",
+                    module=module,
+                    measured=float(residual),
+                    limit=self.tol.consistency_rad,
+                    unit="rad",
+                    detail="the six SLG angles form no shape (RMS misfit of the least-squares fit)",
+                )
+        return None
+
+    def _geometry_checks(
+        self, times: FloatArray, poses: FloatArray, slg: FloatArray, pending: tuple[Any, ...]
+    ) -> Found | None:
+        topo = self.state.topology
+        world = world_frames_from_poses(topo, poses, geometry=self.geometry)
+        return earliest(
+            [
+                check_constraints(topo, times, poses, self.limits),
+                check_rates(topo, times, slg, self.motion, self.tol),
+                check_closure(topo, times, world, self.tol),
+                check_collisions(topo, times, world, self.bodies, pending),
+            ]
+        )
+
+
+def _first_in_time(findings: list[Found | None]) -> Violation | None:
+    best: Violation | None = None
+    for f in findings:
+        if f is not None and (best is None or f[1].t_s < best.t_s):
+            best = f[1]
+    return best
