@@ -1,0 +1,119 @@
+"""Numbers of the MODUR bridge protocol version 1: message types and code tables.
+
+docs/protocol.md, sections 4 and 7, is the specification.
+"""
+
+from __future__ import annotations
+
+import enum
+
+__all__ = [
+    "CONNECTOR_COUNT",
+    "MAX_CONNECTOR_PHASE_MS",
+    "MAX_DRIVE_MS",
+    "MAX_ID_LENGTH",
+    "MOTOR_COUNT",
+    "SLG_COUNT",
+    "ConnectorAction",
+    "ConnectorPhase",
+    "Direction",
+    "EventCode",
+    "Fault",
+    "MsgType",
+    "NackReason",
+    "ResetCause",
+    "SensorStatus",
+]
+
+SLG_COUNT = 6
+CONNECTOR_COUNT = 4
+MOTOR_COUNT = SLG_COUNT + CONNECTOR_COUNT
+MAX_DRIVE_MS = 2000
+MAX_CONNECTOR_PHASE_MS = 5000
+MAX_ID_LENGTH = 16
+
+
+class MsgType(enum.IntEnum):
+    """Message type byte. Host to device below 0x80, device to host from 0x80."""
+
+    OPEN = 0x01
+    PING = 0x02
+    READ_STATE = 0x03
+    CLEAR_FAULTS = 0x04
+    SET_ID = 0x05
+    STOP = 0x10
+    DRIVE = 0x11
+    CONNECTOR = 0x12
+    ACK = 0x80
+    NACK = 0x81
+    HELLO = 0x82
+    INFO = 0x83
+    STATE = 0x84
+    EVENT = 0x85
+
+
+class NackReason(enum.IntEnum):
+    UNKNOWN_TYPE = 0x01
+    BAD_LENGTH = 0x02
+    BAD_VALUE = 0x03
+    FAULT_LATCHED = 0x04
+    STALE_SEQ = 0x05
+    VERSION = 0x06
+    NO_MOTOR = 0x07
+    BUSY = 0x08
+
+
+class Fault(enum.IntFlag):
+    """Latched device faults; cleared only by CLEAR_FAULTS."""
+
+    NONE = 0
+    DEADMAN = 0x0001
+    ESTOP = 0x0002
+
+
+class ResetCause(enum.IntFlag):
+    """The ATmega2560's MCUSR bits, reported in HELLO."""
+
+    NONE = 0
+    POWER_ON = 0x01
+    EXTERNAL = 0x02
+    BROWN_OUT = 0x04
+    WATCHDOG = 0x08
+    JTAG = 0x10
+
+
+class Direction(enum.IntEnum):
+    OFF = 0
+    EXTEND = 1
+    CONTRACT = 2
+
+
+class ConnectorAction(enum.IntEnum):
+    ABORT = 0
+    LOCK = 1
+    RELEASE = 2
+
+
+class ConnectorPhase(enum.IntEnum):
+    IDLE = 0
+    THRUST = 1
+    ROTATE = 2
+    HOLD = 3
+    RELEASING = 4
+    LOCKED = 5
+    RELEASED = 6
+    ABORTED = 7
+
+
+class SensorStatus(enum.IntEnum):
+    OK = 0
+    MUX_NACK = 1
+    SENSOR_NACK = 2
+    NO_MAGNET = 3
+    MAGNET_WEAK = 4
+    MAGNET_STRONG = 5
+    NOT_FITTED = 6
+
+
+class EventCode(enum.IntEnum):
+    DEADMAN_TRIPPED = 0x01
