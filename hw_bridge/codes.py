@@ -9,6 +9,7 @@ import enum
 
 __all__ = [
     "CONNECTOR_COUNT",
+    "HOST_COMMANDS",
     "MAX_CONNECTOR_PHASE_MS",
     "MAX_DRIVE_MS",
     "MAX_ID_LENGTH",
@@ -23,6 +24,7 @@ __all__ = [
     "NackReason",
     "ResetCause",
     "SensorStatus",
+    "payload_size_ok",
 ]
 
 SLG_COUNT = 6
@@ -117,3 +119,34 @@ class SensorStatus(enum.IntEnum):
 
 class EventCode(enum.IntEnum):
     DEADMAN_TRIPPED = 0x01
+
+
+HOST_COMMANDS = frozenset(
+    {
+        MsgType.OPEN,
+        MsgType.PING,
+        MsgType.READ_STATE,
+        MsgType.CLEAR_FAULTS,
+        MsgType.SET_ID,
+        MsgType.STOP,
+        MsgType.DRIVE,
+        MsgType.CONNECTOR,
+    }
+)
+_FIXED_SIZES = {
+    MsgType.OPEN: 0,
+    MsgType.PING: 0,
+    MsgType.READ_STATE: 0,
+    MsgType.CLEAR_FAULTS: 2,
+    MsgType.STOP: 0,
+    MsgType.DRIVE: 3 * SLG_COUNT,
+    MsgType.CONNECTOR: 8,
+}
+
+
+def payload_size_ok(msg_type: int, payload: bytes) -> bool:
+    """Whether a host command's payload has the size its type requires."""
+    if msg_type == MsgType.SET_ID:
+        return 2 <= len(payload) <= 1 + MAX_ID_LENGTH and payload[0] == len(payload) - 1
+    size = _FIXED_SIZES.get(MsgType(msg_type)) if msg_type in HOST_COMMANDS else None
+    return size is not None and len(payload) == size

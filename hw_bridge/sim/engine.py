@@ -1,0 +1,431 @@
+"""The simulated Mega2560's firmware: the protocol state machine, relays and timers.
+
+Sans-I/O: :class:`SimEngine` takes received bytes with the device time and returns
+the bytes to send; the mechanics (:mod:`hw_bridge.sim.mechanics`) move underneath.
+Its behaviour is docs/protocol.md plus docs/simulated-device.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from topology.errors import ProtocolError
+
+from ..codes import (
+    CONNECTOR_COUNT,
+    HOST_COMMANDS,
+    MOTOR_COUNT,
+    SLG_COUNT,
+    ConnectorAction,
+    ConnectorPhase,
+    Direction,
+    EventCode,
+    Fault,
+    MsgType,
+    NackReason,
+    ResetCause,
+    SensorStatus,
+    payload_size_ok,
+)
+from ..framing import PROTOCOL_VERSION, Frame, FrameDecoder, encode_frame
+from ..messages import (
+    Ack,
+    ClearFaults,
+    ConnectorCommand,
+    Drive,
+    Event,
+    Hello,
+    Info,
+    Message,
+    Nack,
+    SensorReading,
+    SetId,
+    State,
+    decode_message,
+)
+
+__all__ = ["TICK_S", "FaultKnobs", "Mechanics", "SimEngine"]
+
+TICK_S = 0.005
+DEADMAN_S = 0.250
+REVERSAL_DEADTIME_S = 0.020
+_RUNNING = (
+    ConnectorPhase.THRUST,
+    ConnectorPhase.ROTATE,
+    ConnectorPhase.HOLD,
+    ConnectorPhase.RELEASING,
+)
+
+
+class Mechanics(Protocol):
+    """What the engine needs from the mechanical model."""
+
+    def step(self, dt_s: float, directions: list[int]) -> None:
+        """Advance by ``dt_s`` with motor i energised in ``directions[i]`` (-1, 0, +1)."""
+
+    def sensed_rad(self) -> np.ndarray:
+        """The six sensed angles delta_s (rad) before noise and quantisation."""
+
+    def set_removed(self, removed: frozenset[int]) -> None:
+        """Motors (SLG indices) that are not fitted."""
+
+
+@dataclass
+class FaultKnobs:
+    """Fault injection (docs/simulated-device.md, "Fault knobs"). Mutable at run time."""
+
+    drop_rx: float = 0.0
+    drop_tx: float = 0.0
+    corrupt_rx: float = 0.0
+    corrupt_tx: float = 0.0
+    delay_s: float = 0.0
+    stuck: set[int] = field(default_factory=set)
+    sensor_fail: dict[int, SensorStatus] = field(default_factory=dict)
+    stalled: set[int] = field(default_factory=set)
+
+
+@dataclass
+class _Motor:
+    direction: int = 0  # requested: -1, 0, +1
+    active_from: float = 0.0
+    deadline: float = 0.0
+
+    def energised(self, now: float) -> int:
+        if self.direction and self.active_from <= now < self.deadline:
+            return self.direction
+        return 0
+
+    def stop(self) -> None:
+        self.direction = 0
+
+
+@dataclass
+class _Sequence:
+    phase: ConnectorPhase = ConnectorPhase.IDLE
+    bounds: tuple[float, ...] = ()  # end times of the phases
+    phases: tuple[ConnectorPhase, ...] = ()
+
+
+class SimEngine:
+    """One simulated module's firmware.
+
+    Args:
+        module_id: the id in the simulated EEPROM.
+        mechanics: the mechanical model underneath.
+        motor_mask: fitted motors (bit i = motor i).
+        rng: the generator for noise and byte faults.
+        boot_delay_s: time from reset to HELLO.
+    """
+
+    def __init__(
+        self,
+        module_id: str,
+        mechanics: Mechanics,
+        *,
+        motor_mask: int = 0x3FF,
+        rng: np.random.Generator | None = None,
+        boot_delay_s: float = 0.05,
+        firmware: tuple[int, int, int] = (1, 0, 0),
+        now: float = 0.0,
+    ) -> None:
+        self.module_id = module_id
+        self.mechanics = mechanics
+        self.motor_mask = motor_mask
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.boot_delay_s = boot_delay_s
+        self.firmware = firmware
+        self.faults = FaultKnobs()
+        self._decoder = FrameDecoder()
+        self._outbox: list[tuple[float, bytes]] = []
+        self._time = now
+        self.executed: list[tuple[int, int]] = []  # (seq, type) of every executed command
+        self._stuck_raw: dict[int, int] = {}
+        self.reset(ResetCause.POWER_ON, now)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, cause: ResetCause, now: float) -> None:
+        """A device reset: relays open, state cleared, HELLO after the boot delay."""
+        self._time = max(self._time, now)
+        self._boot_time = now
+        self._booting_until = now + self.boot_delay_s
+        self._hello_pending = True
+        self._reset_cause = cause
+        self._motors = [_Motor() for _ in range(MOTOR_COUNT)]
+        self._sequences = [_Sequence() for _ in range(CONNECTOR_COUNT)]
+        self._latched = Fault.NONE
+        self._last_seq: int | None = None
+        self._last_reply = b""
+        self._armed = False
+        self._tripped = False
+        self._last_valid = now
+        self._own_seq = 0
+        self._decoder.reset()
+        self.mechanics.set_removed(
+            frozenset(i for i in range(SLG_COUNT) if not self.motor_mask >> i & 1)
+        )
+
+    @property
+    def latched(self) -> Fault:
+        return self._latched
+
+    def energised(self) -> list[int]:
+        """Direction each motor is energised in now (-1, 0, +1)."""
+        return [m.energised(self._time) for m in self._motors]
+
+    def phases(self) -> list[ConnectorPhase]:
+        return [s.phase for s in self._sequences]
+
+    # ---------------------------------------------------------------- byte I/O
+    def feed(self, data: bytes, now: float) -> bytes:
+        """Bytes received at device time ``now``; returns the bytes to send."""
+        self.advance(now)
+        if now < self._booting_until:
+            return self._drain(now)
+        data = self._mangle(data, self.faults.drop_rx, self.faults.corrupt_rx)
+        for frame in self._decoder.feed(data):
+            self._handle(frame, now)
+        return self._drain(now)
+
+    def poll(self, now: float) -> bytes:
+        """Advance to ``now``; returns bytes due to be sent (HELLO, EVENT, delayed replies)."""
+        self.advance(now)
+        return self._drain(now)
+
+    def inject_garbage(self, n: int) -> None:
+        self._outbox.append((self._time, self.rng.integers(0, 256, n, dtype=np.uint8).tobytes()))
+
+    def _mangle(self, data: bytes, drop: float, corrupt: float) -> bytes:
+        if not data or (drop <= 0 and corrupt <= 0):
+            return data
+        arr = np.frombuffer(data, dtype=np.uint8).copy()
+        if corrupt > 0:
+            hit = self.rng.random(arr.size) < corrupt
+            bits = self.rng.integers(0, 8, arr.size)
+            arr[hit] ^= (1 << bits[hit]).astype(np.uint8)
+        if drop > 0:
+            arr = arr[self.rng.random(arr.size) >= drop]
+        return arr.tobytes()
+
+    def _send(self, message: Message, seq: int, now: float) -> bytes:
+        wire = encode_frame(Frame(seq=seq, type=int(message.TYPE), payload=message.pack()))
+        self._outbox.append((now + self.faults.delay_s, wire))
+        return wire
+
+    def _drain(self, now: float) -> bytes:
+        due = [w for t, w in self._outbox if t <= now]
+        self._outbox = [(t, w) for t, w in self._outbox if t > now]
+        return self._mangle(b"".join(due), self.faults.drop_tx, self.faults.corrupt_tx)
+
+    def _unsolicited(self, message: Message, now: float) -> None:
+        self._send(message, self._own_seq, now)
+        self._own_seq = (self._own_seq + 1) & 0xFF
+
+    # ------------------------------------------------------------------ time
+    def advance(self, now: float) -> None:
+        """Run the ticks up to device time ``now``."""
+        if self._hello_pending and now >= self._booting_until:
+            self._hello_pending = False
+            self._unsolicited(self._hello(Hello), self._booting_until)
+        while self._time + TICK_S <= now:
+            self._time += TICK_S
+            self._tick(self._time)
+        if now > self._time and not self._any_running():
+            self._time = now
+
+    def _any_running(self) -> bool:
+        return any(m.direction for m in self._motors)
+
+    def _tick(self, now: float) -> None:
+        if self._armed and not self._tripped and now - self._last_valid >= DEADMAN_S:
+            self._tripped = True
+            self._all_off(abort_phase=True)
+            self._latched |= Fault.DEADMAN
+            self._unsolicited(Event(EventCode.DEADMAN_TRIPPED, self._latched), now)
+        for motor in self._motors:
+            if motor.direction and now >= motor.deadline:
+                motor.stop()
+        for index, seq in enumerate(self._sequences):
+            self._advance_sequence(index, seq, now)
+        directions = [m.energised(now) for m in self._motors]
+        for i in self.faults.stalled:
+            directions[i] = 0
+        if any(directions):
+            self.mechanics.step(TICK_S, directions)
+
+    def _advance_sequence(self, index: int, seq: _Sequence, now: float) -> None:
+        if seq.phase not in _RUNNING:
+            return
+        for bound, phase in zip(seq.bounds, seq.phases, strict=True):
+            if now < bound:
+                seq.phase = phase
+                return
+        releasing = seq.phases[0] == ConnectorPhase.RELEASING
+        seq.phase = ConnectorPhase.RELEASED if releasing else ConnectorPhase.LOCKED
+        self._motors[SLG_COUNT + index].stop()
+
+    def _all_off(self, *, abort_phase: bool) -> None:
+        for motor in self._motors:
+            motor.stop()
+        if abort_phase:
+            for seq in self._sequences:
+                if seq.phase in _RUNNING:
+                    seq.phase = ConnectorPhase.ABORTED
+
+    # ------------------------------------------------------------ commands
+    def _hello(self, cls: type[Hello]) -> Hello:
+        return cls(self.module_id, self.firmware, self._reset_cause, self.motor_mask)
+
+    def _handle(self, frame: Frame, now: float) -> None:
+        if frame.version != PROTOCOL_VERSION:
+            self._send(Nack(frame.type, NackReason.VERSION, self._latched), frame.seq, now)
+            return
+        self._last_valid = now
+        self._tripped = False
+        self._armed = True
+        if frame.type == MsgType.OPEN and payload_size_ok(frame.type, frame.payload):
+            self._last_seq = frame.seq
+            self._last_reply = self._send(self._hello(Info), frame.seq, now)
+            self.executed.append((frame.seq, frame.type))
+            return
+        d = None if self._last_seq is None else (frame.seq - self._last_seq) & 0xFF
+        if frame.type == MsgType.STOP:
+            self._all_off(abort_phase=True)
+            self._latched |= Fault.ESTOP
+            self.executed.append((frame.seq, frame.type))
+            if d == 0:
+                self._outbox.append((now + self.faults.delay_s, self._last_reply))
+                return
+            reply = self._send(Ack(frame.type, self._latched), frame.seq, now)
+            if d is None or d <= 127:
+                self._last_seq, self._last_reply = frame.seq, reply
+            return
+        if d == 0:
+            self._outbox.append((now + self.faults.delay_s, self._last_reply))
+            return
+        if d is not None and d >= 128:
+            self._send(Nack(frame.type, NackReason.STALE_SEQ, self._latched), frame.seq, now)
+            return
+        reply_msg = self._execute(frame, now)
+        self._last_seq = frame.seq
+        self._last_reply = self._send(reply_msg, frame.seq, now)
+
+    def _execute(self, frame: Frame, now: float) -> Message:
+        if frame.type not in HOST_COMMANDS:
+            return Nack(frame.type, NackReason.UNKNOWN_TYPE, self._latched)
+        if not payload_size_ok(frame.type, frame.payload):
+            return Nack(frame.type, NackReason.BAD_LENGTH, self._latched)
+        try:
+            message = decode_message(frame)
+        except ProtocolError:
+            return Nack(frame.type, NackReason.BAD_VALUE, self._latched)
+        reason = self._refusal(message, now)
+        if reason is not None:
+            return Nack(frame.type, reason, self._latched)
+        self.executed.append((frame.seq, frame.type))
+        match message:
+            case ClearFaults(mask=mask):
+                self._latched &= ~mask
+            case SetId(module_id=module_id):
+                self.module_id = module_id
+            case Drive():
+                self._drive(message, now)
+            case ConnectorCommand():
+                self._connector(message, now)
+            case _:
+                if frame.type == MsgType.READ_STATE:
+                    return self._state(now)
+        return Ack(frame.type, self._latched)
+
+    def _refusal(self, message: Message, now: float) -> NackReason | None:
+        faulted = self._latched != Fault.NONE
+        match message:
+            case Drive(entries=entries):
+                moving = [i for i, (d, _) in enumerate(entries) if d != Direction.OFF]
+                if moving and faulted:
+                    return NackReason.FAULT_LATCHED
+                if any(not self.motor_mask >> i & 1 for i in moving):
+                    return NackReason.NO_MOTOR
+            case ConnectorCommand(connector=c, action=action):
+                if action == ConnectorAction.ABORT:
+                    return None
+                if faulted:
+                    return NackReason.FAULT_LATCHED
+                if not self.motor_mask >> (SLG_COUNT + c) & 1:
+                    return NackReason.NO_MOTOR
+                if self._sequences[c].phase in _RUNNING:
+                    return NackReason.BUSY
+            case SetId():
+                if faulted:
+                    return NackReason.FAULT_LATCHED
+                if any(m.energised(now) for m in self._motors):
+                    return NackReason.BUSY
+        return None
+
+    def _drive(self, message: Drive, now: float) -> None:
+        for motor, (direction, duration_ms) in zip(self._motors, message.entries, strict=False):
+            want = {Direction.OFF: 0, Direction.EXTEND: 1, Direction.CONTRACT: -1}[direction]
+            self._set_motor(motor, want, duration_ms / 1000.0, now)
+
+    @staticmethod
+    def _set_motor(motor: _Motor, want: int, duration_s: float, now: float) -> None:
+        if want == 0:
+            motor.stop()
+            return
+        if motor.direction == -want and motor.energised(now):
+            motor.active_from = now + REVERSAL_DEADTIME_S
+        elif motor.direction != want:
+            motor.active_from = now
+        motor.direction = want
+        motor.deadline = now + duration_s
+
+    def _connector(self, message: ConnectorCommand, now: float) -> None:
+        seq = self._sequences[message.connector]
+        motor = self._motors[SLG_COUNT + message.connector]
+        if message.action == ConnectorAction.ABORT:
+            motor.stop()
+            if seq.phase in _RUNNING:
+                seq.phase = ConnectorPhase.ABORTED
+            return
+        times: tuple[int, ...]
+        phases: tuple[ConnectorPhase, ...]
+        if message.action == ConnectorAction.LOCK:
+            times = (message.t1_ms, message.t2_ms, message.t3_ms)
+            phases = (ConnectorPhase.THRUST, ConnectorPhase.ROTATE, ConnectorPhase.HOLD)
+            direction = 1
+        else:
+            times, phases, direction = (message.t1_ms,), (ConnectorPhase.RELEASING,), -1
+        bounds = tuple(now + sum(times[: k + 1]) / 1000.0 for k in range(len(times)))
+        seq.bounds, seq.phases = bounds, phases
+        seq.phase = next(p for p, t in zip(phases, times, strict=True) if t > 0)
+        self._set_motor(motor, direction, sum(times) / 1000.0, now)
+
+    def _state(self, now: float) -> State:
+        angles = self.mechanics.sensed_rad()
+        counts = np.round(angles / (2 * np.pi) * 4096 + self.rng.normal(0.0, 1.0, SLG_COUNT))
+        readings = []
+        for i in range(SLG_COUNT):
+            status = self.faults.sensor_fail.get(i, SensorStatus.OK)
+            raw = int(counts[i]) % 4096
+            if i in self.faults.stuck:
+                raw = self._stuck_raw.get(i, raw)
+            readings.append(SensorReading(status, raw if status == SensorStatus.OK else 0xFFFF))
+        on = rev = 0
+        for i, motor in enumerate(self._motors):
+            d = motor.energised(now)
+            on |= (d != 0) << i
+            rev |= (d < 0) << i
+        uptime_ms = int((now - self._boot_time) * 1000) & 0xFFFFFFFF
+        return State(uptime_ms, self._latched, on, rev, tuple(self.phases()), tuple(readings))
+
+    def stick_sensor(self, index: int) -> None:
+        """Freeze sensor ``index`` at its present value (its status stays OK)."""
+        counts = np.round(self.mechanics.sensed_rad() / (2 * np.pi) * 4096)
+        self._stuck_raw[index] = int(counts[index]) % 4096
+        self.faults.stuck.add(index)
+
+    def unstick_sensor(self, index: int) -> None:
+        self.faults.stuck.discard(index)
+        self._stuck_raw.pop(index, None)

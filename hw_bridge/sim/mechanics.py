@@ -1,0 +1,143 @@
+"""The simulated module's mechanics: SLG drives, compliance, gravity sag, hooks.
+
+docs/simulated-device.md is the specification; the numbers below are its defaults.
+Pure computation (numpy and the kinematics core): no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from kinematics.constants import TABLE_I
+from kinematics.module import pose_to_slg, pose_to_vectors, slg_to_pose
+from topology.units import deg_to_rad
+
+__all__ = ["MechanicsParams", "ModuleMechanics", "REGULAR_SLG_RAD"]
+
+FloatArray = npt.NDArray[np.float64]
+REGULAR_SLG_RAD = float(np.arccos(-1.0 / 3.0))
+_SLG_MIN_RAD = deg_to_rad(60.0)
+_SLG_MAX_RAD = deg_to_rad(180.0)
+_JAC_STEP_RAD = 1e-6
+
+
+def _default_mounting_error() -> FloatArray:
+    return deg_to_rad(np.array([0.8, -0.5, 0.3, -0.9, 0.6, -0.2]))
+
+
+@dataclass(frozen=True)
+class MechanicsParams:
+    """Parameters of the model (docs/simulated-device.md, "Defaults in one table")."""
+
+    slg_rate_rad_s: float = deg_to_rad(10.0)
+    stall_conflict_rad: float = deg_to_rad(9.0)
+    gravity_weight: float = 0.02
+    gravity_dir: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    mounting_error_rad: FloatArray = field(default_factory=_default_mounting_error)
+    hook_lock_s: float = 1.0
+    hook_release_s: float = 0.8
+
+    @property
+    def offsets_rad(self) -> FloatArray:
+        """True sensor offsets o[i] = 2 alpha + u[i] (rad)."""
+        return 2.0 * TABLE_I.alpha_rad + np.asarray(self.mounting_error_rad, dtype=float)
+
+
+class ModuleMechanics:
+    """One module's drive angles ``s`` (6,), actual pose ``pose`` (5,) and hooks (4,).
+
+    Args:
+        start_slg_rad: initial drive angles (rad, SLG order AB..CD).
+        params: model parameters.
+        locked: connectors (0..3) whose hook starts locked.
+    """
+
+    def __init__(self, start_slg_rad: npt.ArrayLike | None = None,
+                 params: MechanicsParams | None = None,
+                 locked: frozenset[int] = frozenset()) -> None:  # fmt: skip
+        self.params = params or MechanicsParams()
+        start = np.full(6, REGULAR_SLG_RAD) if start_slg_rad is None else start_slg_rad
+        self.s = np.clip(np.asarray(start, dtype=float).copy(), _SLG_MIN_RAD, _SLG_MAX_RAD)
+        self.removed: frozenset[int] = frozenset()
+        self.hooks = np.array([1.0 if j in locked else 0.0 for j in range(4)])
+        self.pose, _ = slg_to_pose(self.s, input="D")
+        self.pose = np.asarray(self.pose, dtype=float)
+        self._gravity = np.asarray(self.params.gravity_dir, dtype=float)
+        self.settle()
+
+    # ------------------------------------------------------------ interface
+    def set_removed(self, removed: frozenset[int]) -> None:
+        self.removed = frozenset(removed)
+        self.settle()
+
+    def step(self, dt_s: float, directions: list[int]) -> None:
+        """Advance ``dt_s`` with motor i energised in ``directions[i]`` (-1, 0, +1)."""
+        moved = False
+        conflict = self.s - self.slg()
+        for i in range(6):
+            d = directions[i]
+            if not d or i in self.removed or d * conflict[i] >= self.params.stall_conflict_rad:
+                continue
+            new = min(max(self.s[i] + d * self.params.slg_rate_rad_s * dt_s, _SLG_MIN_RAD),
+                      _SLG_MAX_RAD)  # fmt: skip
+            moved |= new != self.s[i]
+            self.s[i] = new
+        for j in range(4):
+            d = directions[6 + j]
+            if d > 0:
+                self.hooks[j] = min(1.0, self.hooks[j] + dt_s / self.params.hook_lock_s)
+            elif d < 0:
+                self.hooks[j] = max(0.0, self.hooks[j] - dt_s / self.params.hook_release_s)
+        if moved:
+            self.settle()
+
+    def sensed_rad(self) -> FloatArray:
+        """delta_s per SLG before noise: drive angle (or actual, if free) minus offset."""
+        angle = self.s.copy()
+        actual = self.slg()
+        for i in self.removed:
+            angle[i] = actual[i]
+        return np.asarray(angle - self.params.offsets_rad, dtype=float)
+
+    def slg(self) -> FloatArray:
+        """The actual six SLG angles of the equilibrium pose (rad)."""
+        return np.asarray(pose_to_slg(self.pose, input="D"), dtype=float)
+
+    def unfold_error_rad(self) -> FloatArray:
+        """delta_i(p) - s[i] per SLG (0 for a free SLG)."""
+        error = self.slg() - self.s
+        for i in self.removed:
+            error[i] = 0.0
+        return np.asarray(error, dtype=float)
+
+    # ---------------------------------------------------------- equilibrium
+    def _weights(self) -> FloatArray:
+        return np.array([0.0 if i in self.removed else 1.0 for i in range(6)])
+
+    def _energy_terms(self, poses: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Residuals delta(p) - s (n, 6) and gravity heights G(p) (n,) for a batch."""
+        slg = np.asarray(pose_to_slg(poses, input="D"), dtype=float)
+        vectors = np.asarray(pose_to_vectors(poses), dtype=float)  # (n, 4, 3): A, B, C, D
+        heights = -(vectors[:, :3, :] @ self._gravity).sum(axis=1)
+        return slg - self.s, heights
+
+    def settle(self, *, max_iter: int = 8) -> None:
+        """Move ``pose`` to the minimum of E (docs/simulated-device.md, "Compliance")."""
+        w = self._weights()
+        c_g = self.params.gravity_weight
+        eye = np.eye(5)
+        for _ in range(max_iter):
+            batch = np.vstack([self.pose, self.pose + _JAC_STEP_RAD * eye])
+            r_all, g_all = self._energy_terms(batch)
+            r = r_all[0]
+            jac = (r_all[1:] - r).T / _JAC_STEP_RAD  # (6, 5)
+            dg = (g_all[1:] - g_all[0]) / _JAC_STEP_RAD  # (5,)
+            grad = 2.0 * jac.T @ (w * r) + c_g * dg
+            hess = 2.0 * jac.T @ (w[:, None] * jac) + 1e-6 * eye
+            step = np.linalg.solve(hess, grad)
+            self.pose = self.pose - step
+            if float(np.max(np.abs(step))) < 1e-7:
+                break
