@@ -27,6 +27,9 @@ translated once, at the edge that meets them, with ``raise X from exc``.
         │   └── VersionMismatch     the device speaks another protocol version
         ├── LinkError               the port vanished, could not be opened, timed out
         ├── DeviceFault             the device reported a fault (dead-man, reboot, sensor)
+        │   ├── DeviceRebooted      a HELLO in mid-session: the device reset
+        │   ├── SensorFault         a sensor channel reports a failure
+        │   └── MotorStalled        an SLG driven but not moving (motor or sensor stuck)
         └── ExecutionError          a plan step could not be executed on the robot
 """
 
@@ -37,6 +40,7 @@ __all__ = [
     "ConfigurationError",
     "ConfigurationFormatError",
     "DeviceFault",
+    "DeviceRebooted",
     "ExecutionError",
     "GeometryError",
     "InputError",
@@ -45,6 +49,7 @@ __all__ = [
     "KinematicsError",
     "LinkError",
     "ModurError",
+    "MotorStalled",
     "NoPlanFound",
     "PathPlanningError",
     "PlanningCancelled",
@@ -53,6 +58,7 @@ __all__ = [
     "PoseInputError",
     "ProtocolError",
     "ReplayError",
+    "SensorFault",
     "StructureError",
     "VersionMismatch",
 ]
@@ -154,6 +160,18 @@ class LinkError(BridgeError):
 
 class DeviceFault(BridgeError):
     code = "device_fault"
+
+
+class DeviceRebooted(DeviceFault):
+    code = "device_rebooted"
+
+
+class SensorFault(DeviceFault):
+    code = "sensor_fault"
+
+
+class MotorStalled(DeviceFault):
+    code = "motor_stalled"
 
 
 class ExecutionError(BridgeError):

@@ -11,17 +11,40 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from kinematics.constants import TABLE_I
-from kinematics.module import pose_to_slg, pose_to_vectors, slg_to_pose
+from kinematics.constants import SLG_PAIRS, TABLE_I
+from kinematics.module import pose_to_slg, slg_to_pose
+from kinematics.motion import DEFAULT_MOTION
 from topology.units import deg_to_rad
 
-__all__ = ["MechanicsParams", "ModuleMechanics", "REGULAR_SLG_RAD"]
+__all__ = ["REGULAR_SLG_RAD", "MechanicsParams", "ModuleMechanics"]
 
 FloatArray = npt.NDArray[np.float64]
 REGULAR_SLG_RAD = float(np.arccos(-1.0 / 3.0))
 _SLG_MIN_RAD = deg_to_rad(60.0)
 _SLG_MAX_RAD = deg_to_rad(180.0)
 _JAC_STEP_RAD = 1e-6
+_SETTLE_PERIOD_S = 0.020
+
+
+_I = np.array([i for i, _ in SLG_PAIRS])
+_J = np.array([j for _, j in SLG_PAIRS])
+
+
+def fast_vectors(poses: FloatArray) -> FloatArray:
+    """``pose_to_vectors`` for a small (n, 5) batch, without its input checks.
+
+    The equilibrium solve calls it every tick; a test checks it against the core.
+    """
+    phi_a, phi_b, theta_b, phi_c, theta_c = poses.T
+    out = np.zeros((poses.shape[0], 4, 3))
+    out[:, 0, 0] = np.cos(phi_a)
+    out[:, 0, 2] = np.sin(phi_a)
+    for k, phi, theta in ((1, phi_b, theta_b), (2, phi_c, theta_c)):
+        out[:, k, 0] = np.cos(phi) * np.cos(theta)
+        out[:, k, 1] = np.cos(phi) * np.sin(theta)
+        out[:, k, 2] = np.sin(phi)
+    out[:, 3, 2] = -1.0
+    return out
 
 
 def _default_mounting_error() -> FloatArray:
@@ -32,9 +55,9 @@ def _default_mounting_error() -> FloatArray:
 class MechanicsParams:
     """Parameters of the model (docs/simulated-device.md, "Defaults in one table")."""
 
-    slg_rate_rad_s: float = deg_to_rad(10.0)
+    slg_rate_rad_s: float = DEFAULT_MOTION.slg_rate_rad_s
     stall_conflict_rad: float = deg_to_rad(9.0)
-    gravity_weight: float = 0.02
+    gravity_weight: float = 0.05
     gravity_dir: tuple[float, float, float] = (0.0, 0.0, -1.0)
     mounting_error_rad: FloatArray = field(default_factory=_default_mounting_error)
     hook_lock_s: float = 1.0
@@ -55,17 +78,23 @@ class ModuleMechanics:
         locked: connectors (0..3) whose hook starts locked.
     """
 
-    def __init__(self, start_slg_rad: npt.ArrayLike | None = None,
-                 params: MechanicsParams | None = None,
-                 locked: frozenset[int] = frozenset()) -> None:  # fmt: skip
+    def __init__(
+        self,
+        start_slg_rad: npt.ArrayLike | None = None,
+        params: MechanicsParams | None = None,
+        locked: frozenset[int] = frozenset(),
+    ) -> None:
         self.params = params or MechanicsParams()
         start = np.full(6, REGULAR_SLG_RAD) if start_slg_rad is None else start_slg_rad
         self.s = np.clip(np.asarray(start, dtype=float).copy(), _SLG_MIN_RAD, _SLG_MAX_RAD)
         self.removed: frozenset[int] = frozenset()
         self.hooks = np.array([1.0 if j in locked else 0.0 for j in range(4)])
-        self.pose, _ = slg_to_pose(self.s, input="D")
+        self.pose, _ = slg_to_pose(self.s)
         self.pose = np.asarray(self.pose, dtype=float)
         self._gravity = np.asarray(self.params.gravity_dir, dtype=float)
+        self._dirty = False
+        self._since_settle_s = 0.0
+        self._actual_slg = np.asarray(pose_to_slg(self.pose), dtype=float)
         self.settle()
 
     # ------------------------------------------------------------ interface
@@ -76,13 +105,14 @@ class ModuleMechanics:
     def step(self, dt_s: float, directions: list[int]) -> None:
         """Advance ``dt_s`` with motor i energised in ``directions[i]`` (-1, 0, +1)."""
         moved = False
-        conflict = self.s - self.slg()
+        conflict = self.s - self._actual_slg  # the last equilibrium's, <= 20 ms old
         for i in range(6):
             d = directions[i]
             if not d or i in self.removed or d * conflict[i] >= self.params.stall_conflict_rad:
                 continue
-            new = min(max(self.s[i] + d * self.params.slg_rate_rad_s * dt_s, _SLG_MIN_RAD),
-                      _SLG_MAX_RAD)  # fmt: skip
+            new = min(
+                max(self.s[i] + d * self.params.slg_rate_rad_s * dt_s, _SLG_MIN_RAD), _SLG_MAX_RAD
+            )
             moved |= new != self.s[i]
             self.s[i] = new
         for j in range(4):
@@ -92,7 +122,10 @@ class ModuleMechanics:
             elif d < 0:
                 self.hooks[j] = max(0.0, self.hooks[j] - dt_s / self.params.hook_release_s)
         if moved:
-            self.settle()
+            self._dirty = True
+            self._since_settle_s += dt_s
+            if self._since_settle_s >= _SETTLE_PERIOD_S - 1e-9:
+                self.settle()
 
     def sensed_rad(self) -> FloatArray:
         """delta_s per SLG before noise: drive angle (or actual, if free) minus offset."""
@@ -104,7 +137,9 @@ class ModuleMechanics:
 
     def slg(self) -> FloatArray:
         """The actual six SLG angles of the equilibrium pose (rad)."""
-        return np.asarray(pose_to_slg(self.pose, input="D"), dtype=float)
+        if self._dirty:
+            self.settle()
+        return self._actual_slg.copy()
 
     def unfold_error_rad(self) -> FloatArray:
         """delta_i(p) - s[i] per SLG (0 for a free SLG)."""
@@ -119,13 +154,16 @@ class ModuleMechanics:
 
     def _energy_terms(self, poses: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Residuals delta(p) - s (n, 6) and gravity heights G(p) (n,) for a batch."""
-        slg = np.asarray(pose_to_slg(poses, input="D"), dtype=float)
-        vectors = np.asarray(pose_to_vectors(poses), dtype=float)  # (n, 4, 3): A, B, C, D
+        vectors = fast_vectors(poses)  # (n, 4, 3): A, B, C, D
+        cosines = np.einsum("nkc,nkc->nk", vectors[:, _I], vectors[:, _J])
+        slg = np.arccos(np.clip(cosines, -1.0, 1.0))
         heights = -(vectors[:, :3, :] @ self._gravity).sum(axis=1)
         return slg - self.s, heights
 
     def settle(self, *, max_iter: int = 8) -> None:
         """Move ``pose`` to the minimum of E (docs/simulated-device.md, "Compliance")."""
+        self._dirty = False
+        self._since_settle_s = 0.0
         w = self._weights()
         c_g = self.params.gravity_weight
         eye = np.eye(5)
@@ -139,5 +177,6 @@ class ModuleMechanics:
             hess = 2.0 * jac.T @ (w[:, None] * jac) + 1e-6 * eye
             step = np.linalg.solve(hess, grad)
             self.pose = self.pose - step
-            if float(np.max(np.abs(step))) < 1e-7:
+            if float(np.max(np.abs(step))) < 1e-6:
                 break
+        self._actual_slg = np.asarray(pose_to_slg(self.pose), dtype=float)

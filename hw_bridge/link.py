@@ -1,0 +1,260 @@
+"""One host-to-module link: session start, acknowledged commands, retransmission.
+
+A :class:`Link` moves frames over a :class:`~hw_bridge.transport.Transport` with at
+most one command outstanding (docs/protocol.md, section 3). ``send`` and ``collect``
+are separate so a control loop can have one command in flight on every module's
+link at once. Thread-safe: a keep-alive thread may ping while a loop is idle.
+"""
+
+from __future__ import annotations
+
+import random
+import threading
+from dataclasses import dataclass, field
+
+from topology.errors import DeviceFault, DeviceRebooted, LinkError, ProtocolError, VersionMismatch
+
+from .codes import Fault, MsgType, NackReason
+from .framing import PROTOCOL_VERSION, Frame, FrameDecoder, encode_frame
+from .messages import Ack, Event, Hello, Info, Message, Nack, Open, Ping, State, decode_message
+from .transport import Clock, RealClock, Transport
+
+__all__ = ["DEFAULT_LINK_SETTINGS", "Link", "LinkSettings", "LinkStats"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class LinkSettings:
+    """Timing of a link (docs/protocol.md, sections 3, 5, 6). Seconds."""
+
+    ack_timeout_s: float = 0.100
+    retries: int = 4
+    boot_timeout_s: float = 3.0
+    keepalive_s: float = 0.100
+
+
+DEFAULT_LINK_SETTINGS = LinkSettings()
+
+
+@dataclass
+class LinkStats:
+    commands: int = 0
+    retransmissions: int = 0
+    stale_replies: int = 0
+    events: list[Event] = field(default_factory=list)
+
+
+@dataclass
+class _Pending:
+    seq: int
+    wire: bytes
+    type: int
+    sent_at: float
+    attempts: int = 1
+
+
+class Link:
+    """A session with one module.
+
+    Args:
+        transport: the byte transport (already open).
+        clock: real or virtual time.
+        expect_id: refuse a device that reports another module id.
+    """
+
+    def __init__(
+        self,
+        transport: Transport,
+        *,
+        clock: Clock | None = None,
+        settings: LinkSettings = DEFAULT_LINK_SETTINGS,
+        expect_id: str | None = None,
+    ) -> None:
+        self.transport = transport
+        self.clock: Clock = clock if clock is not None else RealClock()
+        self.settings = settings
+        self.expect_id = expect_id
+        self.hello: Hello | None = None
+        self.stats = LinkStats()
+        self.faults = Fault.NONE
+        self._decoder = FrameDecoder()
+        self._seq = random.Random(transport.name).randrange(256)
+        self._pending: _Pending | None = None
+        self._replies: dict[int, Frame] = {}
+        self._rebooted: Hello | None = None
+        self._lock = threading.RLock()
+        self._last_tx = self.clock.now()
+        self._in_session = False
+
+    @property
+    def module_id(self) -> str:
+        if self.hello is None:
+            raise LinkError(f"{self.transport.name}: no session yet")
+        return self.hello.module_id
+
+    @property
+    def name(self) -> str:
+        return self.hello.module_id if self.hello is not None else self.transport.name
+
+    # ---------------------------------------------------------- session
+    def open(self, *, wait_for_hello: bool = True) -> Hello:
+        """Session start (docs/protocol.md, section 6): HELLO or INFO, then OPEN.
+
+        Raises:
+            LinkError: no HELLO and no INFO. VersionMismatch: another protocol.
+            DeviceFault: the device reports another module id than expected.
+        """
+        with self._lock:
+            self._in_session = False
+            self._rebooted = None
+            hello = self._wait_hello() if wait_for_hello else None
+            info = self.request(Open())
+            if not isinstance(info, Info):
+                raise ProtocolError(f"{self.transport.name}: OPEN answered with {info!r}")
+            self.hello = info if hello is None else hello
+            if self.expect_id is not None and info.module_id != self.expect_id:
+                raise DeviceFault(
+                    f"{self.transport.name}: expected module {self.expect_id!r}, "
+                    f"the device says it is {info.module_id!r}"
+                )
+            self._in_session = True
+            return self.hello
+
+    def _wait_hello(self) -> Hello | None:
+        deadline = self.clock.now() + self.settings.boot_timeout_s
+        while self.clock.now() < deadline:
+            for frame in self._receive(min(0.05, deadline - self.clock.now())):
+                message = self._decode(frame)
+                if isinstance(message, Hello) and not isinstance(message, Info):
+                    return message
+        return None
+
+    def close(self) -> None:
+        self.transport.close()
+
+    # --------------------------------------------------------- commands
+    def send(self, message: Message) -> int:
+        """Transmit a new command; returns its seq. One command at a time per link."""
+        with self._lock:
+            if self._pending is not None:
+                raise LinkError(f"{self.name}: a command is still outstanding")
+            self._seq = (self._seq + 1) & 0xFF
+            frame = Frame(seq=self._seq, type=int(message.TYPE), payload=message.pack())
+            wire = b"\x00" + encode_frame(frame)
+            self._pending = _Pending(self._seq, wire, frame.type, self.clock.now())
+            self._replies.pop(self._seq, None)
+            self._write(wire)
+            self.stats.commands += 1
+            return self._seq
+
+    def collect(self, seq: int) -> Message:
+        """Wait for the reply to ``seq``, retransmitting as the protocol says.
+
+        Raises:
+            LinkError: no reply after all retransmissions, or the port vanished.
+            DeviceRebooted: a HELLO arrived (the device reset).
+        """
+        with self._lock:
+            pending = self._pending
+            if pending is None or pending.seq != seq:
+                raise LinkError(f"{self.name}: no command {seq} outstanding")
+            try:
+                while True:
+                    self._check_reboot()
+                    frame = self._replies.pop(seq, None)
+                    if frame is not None:
+                        return self._decode(frame)
+                    wait = pending.sent_at + self.settings.ack_timeout_s - self.clock.now()
+                    if wait <= 0:
+                        self._retransmit(pending)
+                        continue
+                    self._receive(wait)
+            finally:
+                self._pending = None
+
+    def request(self, message: Message) -> Message:
+        """Send ``message`` and return its reply (ACK, NACK, INFO or STATE)."""
+        return self.collect(self.send(message))
+
+    def command(self, message: Message) -> Ack | Info | State:
+        """Like :meth:`request`, but a NACK raises :class:`DeviceFault` naming the reason."""
+        reply = self.request(message)
+        if isinstance(reply, Nack):
+            raise DeviceFault(
+                f"{self.name}: {MsgType(message.TYPE).name} refused: {reply.reason.name}"
+                + (f" (latched faults: {reply.faults!r})" if reply.faults else "")
+            )
+        if not isinstance(reply, Ack | Info | State):
+            raise ProtocolError(f"{self.name}: unexpected reply {reply!r}")
+        return reply
+
+    def keepalive(self) -> None:
+        """Ping when nothing was sent for ``keepalive_s`` (feeds the dead-man)."""
+        with self._lock:
+            if self._pending is None and self.clock.now() - self._last_tx >= (
+                self.settings.keepalive_s
+            ):
+                self.request(Ping())
+
+    def since_last_tx(self) -> float:
+        return self.clock.now() - self._last_tx
+
+    # --------------------------------------------------------- internals
+    def _retransmit(self, pending: _Pending) -> None:
+        if pending.attempts > self.settings.retries:
+            raise LinkError(
+                f"{self.name}: no reply to {MsgType(pending.type).name} (seq {pending.seq}) "
+                f"after {pending.attempts} transmissions"
+            )
+        pending.attempts += 1
+        pending.sent_at = self.clock.now()
+        self.stats.retransmissions += 1
+        self._write(pending.wire)
+
+    def _write(self, wire: bytes) -> None:
+        self.transport.write(wire)
+        self._last_tx = self.clock.now()
+
+    def _receive(self, timeout_s: float) -> list[Frame]:
+        """Read for up to ``timeout_s``; replies are filed by seq, events handled."""
+        data = self.transport.read(max(timeout_s, 0.0))
+        frames = self._decoder.feed(data) if data else []
+        for frame in frames:
+            if frame.version != PROTOCOL_VERSION:
+                raise VersionMismatch(
+                    f"{self.name}: the device speaks protocol version {frame.version}, "
+                    f"this host speaks version {PROTOCOL_VERSION}"
+                )
+            if frame.type == MsgType.HELLO:
+                message = self._decode(frame)
+                if self._in_session and isinstance(message, Hello):
+                    self._rebooted = message
+            elif frame.type == MsgType.EVENT:
+                event = self._decode(frame)
+                if isinstance(event, Event):
+                    self.stats.events.append(event)
+                    self.faults = event.faults
+            elif self._pending is not None and frame.seq == self._pending.seq:
+                self._replies[frame.seq] = frame
+            else:
+                self.stats.stale_replies += 1
+        return frames
+
+    def _decode(self, frame: Frame) -> Message:
+        try:
+            message = decode_message(frame)
+        except ProtocolError as exc:
+            raise ProtocolError(f"{self.name}: {exc}") from exc
+        if isinstance(message, Ack | Nack | State):
+            self.faults = message.faults
+        if isinstance(message, Nack) and message.reason == NackReason.VERSION:
+            raise VersionMismatch(f"{self.name}: the device refused protocol version 1")
+        return message
+
+    def _check_reboot(self) -> None:
+        if self._rebooted is not None:
+            hello, self._rebooted = self._rebooted, None
+            self._in_session = False
+            raise DeviceRebooted(
+                f"{self.name}: the device rebooted (reset cause {hello.reset_cause!r}); "
+                "its relays are open and its command history is gone"
+            )
