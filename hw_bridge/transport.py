@@ -81,11 +81,11 @@ class SerialTransport:
 
     def __init__(self, url: str, *, baudrate: int = BAUDRATE) -> None:
         self.name = url
-        kwargs: dict[str, object] = {"baudrate": baudrate, "timeout": 0.0}
-        if not url.startswith(("socket://", "loop://")):
-            kwargs["exclusive"] = True
+        exclusive = None if url.startswith(("socket://", "loop://")) else True
         try:
-            self._port = serial.serial_for_url(url, **kwargs)
+            self._port = serial.serial_for_url(
+                url, baudrate=baudrate, timeout=0.0, exclusive=exclusive
+            )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(f"{url}: cannot open port: {exc}") from exc
         self._closed = threading.Event()
