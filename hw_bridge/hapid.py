@@ -161,6 +161,8 @@ class HapidRun:
     fitted: Sequence[bool] = (True,) * 6
     control: Literal["global", "local"] = "global"
     connector: str | None = None
+    final: bool = True
+    """False for an intermediate waypoint: its last stage takes the loose threshold."""
     settings: HapidSettings = DEFAULT_HAPID
     motion: MotionModel = DEFAULT_MOTION
     stage: int = 0
@@ -224,7 +226,8 @@ class HapidRun:
                 f"{np.degrees(self.errors_rad(reading)).round(2).tolist()} deg)"
             )
         last = self.stage == self.stages.count - 1
-        tol = self.settings.goal_tol_rad if last else self.settings.loose_tol_rad
+        tight = last and self.final
+        tol = self.settings.goal_tol_rad if tight else self.settings.loose_tol_rad
         err = self.errors_rad(reading)
         if all(abs(err[i]) <= tol for i in self.driven):
             if last:

@@ -162,7 +162,7 @@ class Link:
                     self._check_reboot()
                     frame = self._replies.pop(seq, None)
                     if frame is not None:
-                        return self._decode(frame)
+                        return self._reply(frame, pending)
                     wait = pending.sent_at + self.settings.ack_timeout_s - self.clock.now()
                     if wait <= 0:
                         self._retransmit(pending)
@@ -186,6 +186,18 @@ class Link:
         if not isinstance(reply, Ack | Info | State):
             raise ProtocolError(f"{self.name}: unexpected reply {reply!r}")
         return reply
+
+    def emergency_stop(self, repeats: int = 3) -> None:
+        """Send STOP now, from any thread, without waiting for its ACK.
+
+        It reuses the last seq: the device executes STOP on every receipt (protocol
+        section 3) without moving its sequence window, and a command still in
+        flight with that seq is then answered by the STOP's ACK and never runs.
+        """
+        frame = Frame(seq=self._seq, type=int(MsgType.STOP))
+        wire = b"\x00" + encode_frame(frame)
+        for _ in range(repeats):
+            self.transport.write(wire)
 
     def keepalive(self) -> None:
         """Ping when nothing was sent for ``keepalive_s`` (feeds the dead-man)."""
@@ -238,6 +250,19 @@ class Link:
             else:
                 self.stats.stale_replies += 1
         return frames
+
+    def _reply(self, frame: Frame, pending: _Pending) -> Message:
+        message = self._decode(frame)
+        superseded = isinstance(message, Ack | Nack) and (
+            (message.acked_type if isinstance(message, Ack) else message.nacked_type)
+            != pending.type
+        )
+        if superseded:
+            raise DeviceFault(
+                f"{self.name}: {MsgType(pending.type).name} (seq {pending.seq}) was "
+                f"superseded by an emergency stop and did not run"
+            )
+        return message
 
     def _decode(self, frame: Frame) -> Message:
         try:

@@ -1,0 +1,365 @@
+"""Executing a plan on several modules at once, with a truthful journal.
+
+:class:`PlanExecutor` is what the command line and the HTTP service call: build it
+with the plan and one :class:`~hw_bridge.client.ModuleClient` per module, call
+:meth:`~PlanExecutor.run` (blocking, e.g. in a worker thread), and from any other
+thread :meth:`~PlanExecutor.cancel` or :meth:`~PlanExecutor.estop`. Every entry of
+the journal records something the devices confirmed (an ACK, a reading, a phase);
+``on_event`` receives each entry as it is made, so the caller can persist it.
+
+Statuses: ``queued`` (built, not started), ``running``, ``succeeded``, ``failed`` (a
+step could not be executed: start mismatch, stalled motor, sensor failure, time
+limit, refused command), ``aborted`` (the caller cancelled or stopped it),
+``interrupted`` (a link was lost, a device rebooted or its dead-man tripped: what
+the robot did after the last journal entry is unknown).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import functools
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from kinematics.constants import SLG_NAMES
+from kinematics.motion import DEFAULT_MOTION, MotionModel
+from topology.errors import (
+    BridgeError,
+    DeviceFault,
+    DeviceRebooted,
+    ExecutionError,
+    LinkError,
+    ModurError,
+)
+from topology.plan import PlanStep
+from topology.units import deg_to_rad, rad_to_deg
+
+from .client import ModuleClient, Reading
+from .codes import Fault
+from .connectors import ConnectorTimes, run_connector_sequence
+from .control import StopRequested, read_all, run_loop
+from .hapid import DEFAULT_HAPID, HapidRun, HapidSettings, slgs_of_connector
+from .plan_input import ExecutablePlan
+from .transport import Clock, RealClock
+
+__all__ = [
+    "ExecutionResult",
+    "ExecutionSettings",
+    "ExecutionStatus",
+    "JournalEntry",
+    "PlanExecutor",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class ExecutionStatus(enum.StrEnum):
+    QUEUED = "queued"
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    ABORTED = "aborted"
+    INTERRUPTED = "interrupted"
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExecutionSettings:
+    start_tolerance_rad: float = float(np.radians(3.0))
+    """Largest difference between a measured and the plan's start angle."""
+    tick_s: float = 0.02
+    hapid: HapidSettings = DEFAULT_HAPID
+    motion: MotionModel = DEFAULT_MOTION
+    connector_times: ConnectorTimes = field(default_factory=ConnectorTimes)
+
+
+@dataclass(frozen=True)
+class JournalEntry:
+    index: int
+    t_s: float
+    event: str
+    step: int | None
+    detail: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "index": self.index,
+            "t_s": round(self.t_s, 4),
+            "event": self.event,
+            "step": self.step,
+            **self.detail,
+        }
+
+
+@dataclass
+class ExecutionResult:
+    status: ExecutionStatus
+    steps_done: int
+    final_slg_rad: dict[str, FloatArray]
+    error: str | None
+    journal: list[JournalEntry]
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"status", "steps_done", "final_slg_deg", "error", "journal"}``."""
+        return {
+            "status": self.status.value,
+            "steps_done": self.steps_done,
+            "final_slg_deg": {mid: _deg_list(v) for mid, v in self.final_slg_rad.items()},
+            "error": self.error,
+            "journal": [e.to_json() for e in self.journal],
+        }
+
+
+def _deg_list(slg_rad: FloatArray) -> list[float | None]:
+    return [None if np.isnan(x) else round(float(rad_to_deg(float(x))), 3) for x in slg_rad]
+
+
+class PlanExecutor:
+    """Runs an :class:`ExecutablePlan` on the modules behind ``clients``.
+
+    Args:
+        plan: the checked plan.
+        clients: one open client per module id of the plan's start configuration.
+        clock: real time, or a virtual clock for in-process simulation.
+        on_event: called with every journal entry as it is made.
+        on_progress: called every control tick with ``(step, waypoint, of)``.
+    """
+
+    def __init__(
+        self,
+        plan: ExecutablePlan,
+        clients: Mapping[str, ModuleClient],
+        *,
+        clock: Clock | None = None,
+        settings: ExecutionSettings | None = None,
+        on_event: Callable[[JournalEntry], None] | None = None,
+        on_progress: Callable[[int, int, int], None] | None = None,
+    ) -> None:
+        missing = [mid for mid in plan.module_ids if mid not in clients]
+        if missing:
+            raise ExecutionError(f"no link to module(s) {', '.join(missing)}")
+        self.plan = plan
+        self.clients = {mid: clients[mid] for mid in plan.module_ids}
+        self.clock: Clock = clock if clock is not None else RealClock()
+        self.settings = settings or ExecutionSettings()
+        self.on_event = on_event
+        self.on_progress = on_progress
+        self.status = ExecutionStatus.QUEUED
+        self.journal: list[JournalEntry] = []
+        self.steps_done = 0
+        self._stop_reason: str | None = None
+        self._estop = threading.Event()
+        self._last: dict[str, Reading] = {}
+        self._t0 = self.clock.now()
+
+    # ------------------------------------------------------------ control
+    def cancel(self) -> None:
+        """Stop at the next control tick: motors off, status ``aborted``."""
+        self._stop_reason = self._stop_reason or "cancelled by the caller"
+
+    def estop(self) -> None:
+        """Emergency stop now: STOP to every device (every relay off), then abort."""
+        self._stop_reason = "emergency stop"
+        self._estop.set()
+        for client in self.clients.values():
+            with contextlib.suppress(BridgeError):
+                client.link.emergency_stop()
+
+    def _should_stop(self) -> str | None:
+        return self._stop_reason
+
+    # ---------------------------------------------------------------- run
+    def run(self) -> ExecutionResult:
+        """Execute the whole plan; never raises for a robot failure (see the status)."""
+        self.status = ExecutionStatus.RUNNING
+        self._t0 = self.clock.now()
+        self._record(
+            "started", None, modules=list(self.plan.module_ids), steps=len(self.plan.steps)
+        )
+        error: str | None = None
+        try:
+            self._check_start()
+            for i, step in enumerate(self.plan.steps):
+                self._run_step(i, step)
+                self.steps_done = i + 1
+            self.status = ExecutionStatus.SUCCEEDED
+        except StopRequested as exc:
+            self.status, error = ExecutionStatus.ABORTED, exc.reason
+        except (LinkError, DeviceRebooted) as exc:
+            self.status, error = ExecutionStatus.INTERRUPTED, str(exc)
+        except DeviceFault as exc:
+            interrupted = any(c.link.faults & Fault.DEADMAN for c in self.clients.values())
+            self.status = ExecutionStatus.INTERRUPTED if interrupted else ExecutionStatus.FAILED
+            error = str(exc)
+        except ModurError as exc:
+            self.status, error = ExecutionStatus.FAILED, _message(exc)
+        if self._stop_reason is not None and self.status != ExecutionStatus.SUCCEEDED:
+            # A command cut short by the stop fails in its own way; the cause is the stop.
+            self.status, error = ExecutionStatus.ABORTED, self._stop_reason
+        self._finish(error)
+        final = {mid: r.slg_rad for mid, r in self._last.items()}
+        return ExecutionResult(self.status, self.steps_done, final, error, list(self.journal))
+
+    def _finish(self, error: str | None) -> None:
+        if self._estop.is_set():
+            confirmed = []
+            for mid, client in self.clients.items():
+                try:
+                    client.estop()
+                    confirmed.append(mid)
+                except BridgeError:
+                    pass
+            self._record("estop", None, confirmed=confirmed)
+        elif self.status != ExecutionStatus.SUCCEEDED:
+            for client in self.clients.values():
+                with contextlib.suppress(BridgeError):
+                    client.all_off()
+        with contextlib.suppress(BridgeError):  # else the last confirmed readings stay
+            self._last.update(read_all(self.clients))
+        detail: dict[str, Any] = {"status": self.status.value, "steps_done": self.steps_done}
+        if error is not None:
+            detail["error"] = error
+        self._record("finished", None, **detail)
+
+    def _record(self, event: str, step: int | None, **detail: Any) -> None:
+        entry = JournalEntry(len(self.journal), self.clock.now() - self._t0, event, step, detail)
+        self.journal.append(entry)
+        if self.on_event is not None:
+            self.on_event(entry)
+
+    # -------------------------------------------------------------- steps
+    def _check_start(self) -> None:
+        self._last = read_all(self.clients)
+        problems = []
+        for mid, start in self.plan.start_slg_rad().items():
+            reading = self._last[mid]
+            reading.require_sensors(range(6))
+            diff = reading.slg_rad - start
+            for j in np.flatnonzero(np.abs(diff) > self.settings.start_tolerance_rad):
+                problems.append(
+                    f"{mid}: SLG_{SLG_NAMES[j]} measures {np.degrees(reading.slg_rad[j]):.2f}"
+                    f" deg, the plan starts at {np.degrees(start[j]):.2f} deg"
+                )
+        if problems:
+            raise ExecutionError(
+                "the robot is not in the plan's start state: " + "; ".join(problems)
+            )
+        self._record("start_checked", None, slg_deg=self._measured())
+
+    def _run_step(self, i: int, step: PlanStep) -> None:
+        self._record(
+            "step_started",
+            i,
+            kind=step.kind,
+            control=step.control,
+            modules=sorted(self._moving(step)),
+        )
+        connectors = self._local_connectors(step) if step.control == "local" else {}
+        n = len(step.waypoints)
+        for w, waypoint in enumerate(step.waypoints):
+            runs = {
+                mid: HapidRun(
+                    mid,
+                    self._last[mid].slg_rad,
+                    deg_to_rad(np.array(angles, dtype=float)),
+                    fitted=self.clients[mid].fitted[:6],
+                    control="local" if mid in connectors else "global",
+                    connector=connectors.get(mid),
+                    final=w == n - 1,
+                    settings=self.settings.hapid,
+                    motion=self.settings.motion,
+                )
+                for mid, angles in waypoint.slg_deg.items()
+            }
+            run_loop(
+                self.clients,
+                runs,
+                clock=self.clock,
+                tick_s=self.settings.tick_s,
+                should_stop=self._should_stop,
+                on_tick=functools.partial(self._tick, step=i, waypoint=w, of=n),
+            )
+        self._record("motion_done", i, slg_deg=self._measured(self._moving(step)))
+        times = self.settings.connector_times
+        if step.connect is not None:
+            targets = list(zip(step.connect.modules, step.connect.connectors, strict=True))
+            run_connector_sequence(
+                self.clients,
+                targets,
+                "lock",
+                clock=self.clock,
+                times=times,
+                should_stop=self._should_stop,
+            )
+            self._record(
+                "connected",
+                i,
+                modules=step.connect.modules,
+                connectors=step.connect.connectors,
+                deflection_deg=step.connect.deflection_deg,
+            )
+        if step.release is not None:
+            targets = list(zip(step.release.modules, step.release.connectors, strict=True))
+            run_connector_sequence(
+                self.clients,
+                targets,
+                "release",
+                clock=self.clock,
+                times=times,
+                should_stop=self._should_stop,
+            )
+            self._record(
+                "released", i, modules=step.release.modules, connectors=step.release.connectors
+            )
+        self._record("step_succeeded", i)
+
+    def _tick(self, readings: dict[str, Reading], step: int, waypoint: int, of: int) -> None:
+        self._last = readings
+        if self.on_progress is not None:
+            self.on_progress(step, waypoint, of)
+
+    @staticmethod
+    def _moving(step: PlanStep) -> set[str]:
+        return {mid for w in step.waypoints for mid in w.slg_deg}
+
+    def _local_connectors(self, step: PlanStep) -> dict[str, str]:
+        """The moving connector per module: from the step, else from the SLGs that change."""
+        named = {ref.module: ref.connector for ref in step.connectors}
+        out: dict[str, str] = {}
+        for mid in self._moving(step):
+            if mid in named:
+                out[mid] = named[mid]
+                continue
+            first = np.array(step.waypoints[0].slg_deg.get(mid, []), dtype=float)
+            last = np.array(step.waypoints[-1].slg_deg.get(mid, []), dtype=float)
+            if first.shape != (6,) or last.shape != (6,):
+                continue
+            changed = set(np.flatnonzero(np.abs(last - first) > 1e-3).tolist())
+            fits = [c for c in "ABCD" if changed <= set(slgs_of_connector(c))]
+            if len(fits) == 1:
+                out[mid] = fits[0]
+            else:
+                self._record(
+                    "note",
+                    None,
+                    module=mid,
+                    message="local control: no single moving connector, using global",
+                )
+        return out
+
+    def _measured(self, only: set[str] | None = None) -> dict[str, list[float | None]]:
+        return {
+            mid: _deg_list(r.slg_rad)
+            for mid, r in self._last.items()
+            if only is None or mid in only
+        }
+
+
+def _message(exc: ModurError) -> str:
+    problems = getattr(exc, "problems", [])
+    return str(exc) + ("".join(f"; {p}" for p in problems) if problems else "")
