@@ -17,7 +17,7 @@ import threading
 import time
 import tty
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TypeVar
 
 from ..codes import ResetCause
@@ -39,14 +39,13 @@ class SimModule:
     _slave_open: bool = False
     _listener: socket.socket | None = None
     _client: socket.socket | None = None
-    _pending: bytearray = field(default_factory=bytearray)
+    trickle: bool = False
+    """Write replies one byte per system call (a fault-suite knob)."""
 
     @property
-    def url(self) -> str:
-        """A pyserial URL for this module (the pty path, or socket:// for TCP)."""
-        if self.port is not None:
-            return self.port
-        return f"socket://127.0.0.1:{self.tcp_port}"
+    def tcp_url(self) -> str | None:
+        """The pyserial URL of the module's TCP port, if it has one."""
+        return None if self.tcp_port is None else f"socket://127.0.0.1:{self.tcp_port}"
 
 
 class SimServer:
@@ -226,9 +225,11 @@ class SimServer:
         if not data:
             return
         try:
-            if module._client is not None:
-                module._client.sendall(data)
-            elif module._master is not None and module._slave_open:
-                os.write(module._master, data)
+            chunks = [data[i : i + 1] for i in range(len(data))] if module.trickle else [data]
+            for chunk in chunks:
+                if module._client is not None:
+                    module._client.sendall(chunk)
+                elif module._master is not None and module._slave_open:
+                    os.write(module._master, chunk)
         except OSError as exc:
             self.errors.append(f"{module.engine.module_id}: write failed: {exc}")

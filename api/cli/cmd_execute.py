@@ -1,0 +1,133 @@
+"""``modur execute PLAN``: run a plan on the robot, or on simulated modules.
+
+Without ``--ports`` (and without ``address`` fields in the plan's start), every
+module of the plan is simulated on its own pseudo-terminal, calibrated at the plan's
+start shape. ``--json`` prints ``{"status", "steps_done", "final_slg_deg", "error"}``;
+the exit code is 0 only when the plan succeeded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+from typing import IO, Any
+
+from api.cli._common import print_json
+from hw_bridge.calibration import calibrate, load_calibrations
+from hw_bridge.client import ModuleClient
+from hw_bridge.discovery import open_link
+from hw_bridge.execute import ExecutionStatus, JournalEntry, PlanExecutor
+from hw_bridge.plan_input import ExecutablePlan, load_plan
+from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
+from topology.errors import InputError
+
+__all__ = ["parse_ports", "register", "run"]
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("execute", help="execute a plan on the robot or on simulated modules")
+    p.add_argument("plan", type=Path, help="plan document (JSON)")
+    p.add_argument("--ports", help="module=PORT,... (default: simulated modules)")
+    p.add_argument("--calibration", type=Path, help="calibration file of the real modules")
+    p.add_argument("--journal", type=Path, help="append every journal entry here (JSON lines)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def parse_ports(text: str) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in text.split(","):
+        module, sep, port = item.partition("=")
+        if not sep or not module.strip() or not port.strip():
+            raise InputError(f"--ports: {item!r} is not MODULE=PORT")
+        if module.strip() in out:
+            raise InputError(f"--ports: module {module.strip()!r} given twice")
+        out[module.strip()] = port.strip()
+    return out
+
+
+@contextmanager
+def _real_clients(
+    plan: ExecutablePlan, ports: dict[str, str], calibration: Path | None
+) -> Iterator[dict[str, ModuleClient]]:
+    missing = [m for m in plan.module_ids if m not in ports]
+    if missing:
+        raise InputError(f"--ports: no port for module(s) {', '.join(missing)}")
+    unknown = [m for m in ports if m not in plan.module_ids]
+    if unknown:
+        raise InputError(f"--ports: module(s) {', '.join(unknown)} are not in the plan")
+    calibrations = load_calibrations(calibration) if calibration else {}
+    clients: dict[str, ModuleClient] = {}
+    try:
+        for mid in plan.module_ids:
+            clients[mid] = ModuleClient(open_link(ports[mid], expect_id=mid), calibrations.get(mid))
+        yield clients
+    finally:
+        for client in clients.values():
+            client.link.close()
+
+
+@contextmanager
+def _sim_clients(plan: ExecutablePlan) -> Iterator[dict[str, ModuleClient]]:
+    start = plan.start_slg_rad()
+    server = start_sim_server([SimModuleSpec(m, start[m]) for m in plan.module_ids])
+    clients: dict[str, ModuleClient] = {}
+    try:
+        for mid in plan.module_ids:
+            port = server.modules[mid].port
+            assert port is not None
+            clients[mid] = ModuleClient(open_link(port, expect_id=mid))
+            calibrate(clients[mid], start[mid])
+        yield clients
+    finally:
+        for client in clients.values():
+            client.link.close()
+        server.stop()
+
+
+def _journal_writer(stream: IO[str] | None) -> Any:
+    def write(entry: JournalEntry) -> None:
+        if stream is not None:
+            stream.write(json.dumps(entry.to_json()) + "\n")
+            stream.flush()
+
+    return write
+
+
+def run(args: argparse.Namespace) -> int:
+    plan = load_plan(args.plan)
+    ports = parse_ports(args.ports) if args.ports else plan.addresses()
+    with ExitStack() as stack:
+        journal = stack.enter_context(args.journal.open("a")) if args.journal else None
+        if ports:
+            clients = stack.enter_context(_real_clients(plan, ports, args.calibration))
+        else:
+            clients = stack.enter_context(_sim_clients(plan))
+        executor = PlanExecutor(plan, clients, on_event=_journal_writer(journal))
+        worker_result: list[Any] = []
+        worker = threading.Thread(target=lambda: worker_result.append(executor.run()))
+        previous = signal.signal(signal.SIGTERM, lambda *_: executor.estop())
+        worker.start()
+        try:
+            while worker.is_alive():
+                worker.join(0.1)
+        except KeyboardInterrupt:
+            executor.estop()
+            worker.join()
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        result = worker_result[0]
+    doc = result.to_json()
+    if args.json:
+        print_json({k: doc[k] for k in ("status", "steps_done", "final_slg_deg", "error")})
+    else:
+        print(f"{doc['status']}: {doc['steps_done']} of {len(plan.steps)} steps done")
+        if doc["error"]:
+            print(f"error: {doc['error']}", file=sys.stderr)
+    return 0 if result.status == ExecutionStatus.SUCCEEDED else 1

@@ -1,0 +1,157 @@
+"""``modur hw``: simulated modules on pseudo-terminals, and finding real ones.
+
+``modur hw sim --modules m1,m2 [--json]`` prints ``{"ports": {"m1": "/dev/pts/N"}}``
+as its first line and serves until interrupted (Ctrl-C or SIGTERM).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from typing import Any
+
+import numpy as np
+
+from api.cli._common import print_json
+from hw_bridge.codes import SensorStatus
+from hw_bridge.discovery import discover
+from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
+from kinematics.constants import SLG_NAMES
+from topology.errors import InputError
+from topology.units import deg_to_rad
+
+__all__ = ["parse_faults", "parse_module_ids", "register", "run_discover", "run_sim"]
+
+_FAULT_HELP = (
+    "fault knob MODULE:KNOB[=VALUE], repeatable: drop=P, corrupt=P (both directions), "
+    "delay=S, stuck=SLG, stall=SLG, sensor_fail=SLG, remove_motor=SLG (SLG as AB..CD)"
+)
+
+
+def register(sub: Any) -> None:
+    hw = sub.add_parser("hw", help="simulated and real module hardware")
+    hw_sub = hw.add_subparsers(dest="hw_command", metavar="ACTION", required=True)
+    sim = hw_sub.add_parser("sim", help="serve simulated modules on pseudo-terminals")
+    sim.add_argument("--modules", required=True, help="comma-separated module ids")
+    sim.add_argument("--json", action="store_true", help="later status lines as JSON too")
+    sim.add_argument("--tcp", action="store_true", help="also serve each module on TCP")
+    sim.add_argument("--seed", type=int, default=0, help="noise and fault seed")
+    sim.add_argument("--start-deg", metavar="A,B,..", help="six start SLG angles (deg)")
+    sim.add_argument("--fault", action="append", default=[], metavar="M:KNOB", help=_FAULT_HELP)
+    sim.set_defaults(func=run_sim)
+    disc = hw_sub.add_parser("discover", help="map module ids to serial ports")
+    disc.add_argument("--ports", help="comma-separated ports (default: every likely port)")
+    disc.add_argument("--json", action="store_true")
+    disc.set_defaults(func=run_discover)
+
+
+def parse_module_ids(text: str, *, flag: str = "--modules") -> list[str]:
+    ids = [part.strip() for part in text.split(",")]
+    if not ids or any(not i for i in ids):
+        raise InputError(f"{flag} {text!r}: expected comma-separated module ids")
+    if len(set(ids)) != len(ids):
+        raise InputError(f"{flag} {text!r}: a module id appears twice")
+    return ids
+
+
+def _slg_index(value: str, where: str) -> int:
+    if value.upper() not in SLG_NAMES:
+        raise InputError(f"{where}: {value!r} is not an SLG (AB, AC, AD, BC, BD, CD)")
+    return SLG_NAMES.index(value.upper())
+
+
+def parse_faults(items: list[str], ids: list[str]) -> dict[str, dict[str, str]]:
+    """``["m1:drop=0.2", ...]`` -> ``{"m1": {"drop": "0.2"}}``, checked."""
+    known = {"drop", "corrupt", "delay", "stuck", "stall", "sensor_fail", "remove_motor"}
+    out: dict[str, dict[str, str]] = {}
+    for item in items:
+        module, _, knob = item.partition(":")
+        name, _, value = knob.partition("=")
+        if module not in ids:
+            raise InputError(f"--fault {item!r}: unknown module {module!r}")
+        if name not in known:
+            raise InputError(
+                f"--fault {item!r}: unknown knob {name!r} ({', '.join(sorted(known))})"
+            )
+        out.setdefault(module, {})[name] = value
+    return out
+
+
+def _apply_faults(engine: Any, knobs: dict[str, str], where: str) -> None:
+    try:
+        if "drop" in knobs:
+            engine.faults.drop_rx = engine.faults.drop_tx = float(knobs["drop"])
+        if "corrupt" in knobs:
+            engine.faults.corrupt_rx = engine.faults.corrupt_tx = float(knobs["corrupt"])
+        if "delay" in knobs:
+            engine.faults.delay_s = float(knobs["delay"])
+    except ValueError as exc:
+        raise InputError(f"--fault {where}: {exc}") from exc
+    if "stuck" in knobs:
+        engine.stick_sensor(_slg_index(knobs["stuck"], where))
+    if "stall" in knobs:
+        engine.faults.stalled.add(_slg_index(knobs["stall"], where))
+    if "sensor_fail" in knobs:
+        engine.faults.sensor_fail[_slg_index(knobs["sensor_fail"], where)] = (
+            SensorStatus.SENSOR_NACK
+        )
+
+
+def _start(text: str | None) -> np.ndarray | None:
+    if text is None:
+        return None
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError as exc:
+        raise InputError(f"--start-deg {text!r}: {exc}") from exc
+    if len(values) != 6 or not all(60.0 <= v <= 180.0 for v in values):
+        raise InputError(f"--start-deg {text!r}: expected six angles in 60..180 deg")
+    return deg_to_rad(np.array(values))
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    ids = parse_module_ids(args.modules)
+    faults = parse_faults(args.fault, ids)
+    start = _start(args.start_deg)
+    specs = []
+    for mid in ids:
+        removed = faults.get(mid, {}).get("remove_motor")
+        gone = frozenset({_slg_index(removed, mid)}) if removed else frozenset()
+        specs.append(SimModuleSpec(mid, start, removed=gone))
+    server = start_sim_server(specs, seed=args.seed, tcp=args.tcp)
+    stop = threading.Event()
+    try:
+        with server.locked():
+            for mid, knobs in faults.items():
+                _apply_faults(server.modules[mid].engine, knobs, mid)
+        first: dict[str, Any] = {"ports": {m: server.modules[m].port for m in ids}}
+        if args.tcp:
+            first["tcp"] = {m: server.modules[m].tcp_url for m in ids}
+        sys.stdout.write(json.dumps(first) + "\n")
+        sys.stdout.flush()
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        if not args.json:
+            print(f"serving {len(ids)} simulated module(s); Ctrl-C stops", file=sys.stderr)
+        while not stop.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return 0
+
+
+def run_discover(args: argparse.Namespace) -> int:
+    ports = parse_module_ids(args.ports, flag="--ports") if args.ports else None
+    found = discover(ports)
+    if args.json:
+        print_json({"modules": found})
+    else:
+        for mid, port in sorted(found.items()):
+            print(f"{mid}\t{port}")
+        if not found:
+            print("no modules found", file=sys.stderr)
+    return 0
