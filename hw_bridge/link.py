@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import random
 import threading
+from collections import deque
 from dataclasses import dataclass, field
 
 from topology.errors import DeviceFault, DeviceRebooted, LinkError, ProtocolError, VersionMismatch
@@ -37,10 +38,13 @@ DEFAULT_LINK_SETTINGS = LinkSettings()
 
 @dataclass
 class LinkStats:
+    """Counters, plus the (seq, type) of the last 10000 new commands sent."""
+
     commands: int = 0
     retransmissions: int = 0
     stale_replies: int = 0
     events: list[Event] = field(default_factory=list)
+    sent: deque[tuple[int, int]] = field(default_factory=lambda: deque(maxlen=10_000))
 
 
 @dataclass
@@ -144,6 +148,7 @@ class Link:
             self._replies.pop(self._seq, None)
             self._write(wire)
             self.stats.commands += 1
+            self.stats.sent.append((self._seq, frame.type))
             return self._seq
 
     def collect(self, seq: int) -> Message:

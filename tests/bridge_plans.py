@@ -17,13 +17,15 @@ def slg_deg(pose: np.ndarray) -> list[float]:
     return [round(float(x), 4) for x in np.degrees(pose_to_slg(pose))]
 
 
-def _waypoints(moves: dict[str, tuple[np.ndarray, np.ndarray]], t0: float,
-               n: int) -> list[dict[str, Any]]:  # fmt: skip
+def _waypoints(
+    moves: dict[str, tuple[np.ndarray, np.ndarray]], t0: float, n: int
+) -> list[dict[str, Any]]:
     out = []
     paths = {mid: interpolate_poses(a, b, n) for mid, (a, b) in moves.items()}
     for k in range(n):
-        out.append({"t_s": t0 + k * 0.2,
-                    "slg_deg": {mid: slg_deg(p[k]) for mid, p in paths.items()}})  # fmt: skip
+        out.append(
+            {"t_s": t0 + k * 0.2, "slg_deg": {mid: slg_deg(p[k]) for mid, p in paths.items()}}
+        )
     return out
 
 
