@@ -68,6 +68,5 @@ class Domain:
 
 def default_domain() -> Domain:
     """The project's own implementations (imported here, not at module import)."""
-    from api.service import core_adapters
-
-    return core_adapters.domain()
+    # The planner and the preview writer are wired here once they are part of the build.
+    raise NotImplementedError("the planner is not part of this build yet")

@@ -198,8 +198,8 @@ class ExecutionManager:
             self._store.set_robot_value(ROBOT_CONFIGURATION, plan["start"])
 
             def on_step(entry: dict[str, Any]) -> None:
-                self._store.confirm_step(execution_id, entry)
-                self._follow_topology(entry)
+                self._store.journal_append(execution_id, entry)
+                self._follow_robot(entry)
                 self._hub.notify(topic)
 
             outcome = self._robot.execute(plan, on_step=on_step, should_abort=abort.is_set)
@@ -223,14 +223,22 @@ class ExecutionManager:
         self._store.set_execution_status(execution_id, status, error=error)
         self._hub.notify(topic)
 
-    def _follow_topology(self, entry: dict[str, Any]) -> None:
-        if entry.get("connect") is None and entry.get("release") is None:
-            return
-        config = self._store.robot_value(ROBOT_CONFIGURATION)
-        if config is not None:
-            self._store.set_robot_value(
-                ROBOT_CONFIGURATION, self._domain.apply_changes(config, [entry])
-            )
+    def _follow_robot(self, entry: dict[str, Any]) -> None:
+        """Keep the robot's state with the journal: measured angles, made and released
+        connections (the connectors' hooks are not sensed: the journal is the truth)."""
+        measured = entry.get("slg_deg")
+        if isinstance(measured, dict):
+            known: dict[str, Any] = dict(self._store.robot_value(ROBOT_SLG) or {})
+            for module_id, angles in measured.items():
+                if all(a is not None for a in angles):
+                    known[module_id] = angles
+            self._store.set_robot_value(ROBOT_SLG, known)
+        if entry.get("event") in ("connected", "released"):
+            config = self._store.robot_value(ROBOT_CONFIGURATION)
+            if config is not None:
+                self._store.set_robot_value(
+                    ROBOT_CONFIGURATION, self._domain.apply_changes(config, [entry])
+                )
 
     # ---------------------------------------------------------------- abort
     def abort(self, execution_id: str) -> str:

@@ -11,9 +11,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
-__all__ = ["ExecutionOutcome", "ModuleReading", "RobotBackend", "RobotKind"]
+__all__ = ["ExecutionOutcome", "ModuleReading", "OutcomeStatus", "RobotBackend", "RobotKind"]
 
 RobotKind = Literal["simulated", "hardware", "mixed", "none"]
+OutcomeStatus = Literal["succeeded", "failed", "aborted", "interrupted"]
 
 
 @dataclass(frozen=True)
@@ -27,9 +28,10 @@ class ModuleReading:
 
 @dataclass(frozen=True)
 class ExecutionOutcome:
-    """How a plan execution ended: ``succeeded``, ``failed`` or ``aborted``, and why."""
+    """How a plan execution ended, and why (``interrupted``: a link was lost or a device
+    reset, so what the robot did after the last journal entry is unknown)."""
 
-    status: Literal["succeeded", "failed", "aborted"]
+    status: OutcomeStatus
     error: dict[str, Any] | None = None
 
 

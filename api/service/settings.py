@@ -88,7 +88,7 @@ class ServiceSettings:
     default_time_limit_s: float = 60.0
     max_time_limit_s: float = 3600.0
     max_attempts: int = 2
-    start_tolerance_deg: float = 9.0
+    start_tolerance_deg: float = 3.0
 
     def check(self) -> ServiceSettings:
         """Return ``self`` when the settings are usable.

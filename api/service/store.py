@@ -442,8 +442,12 @@ class Store:
             self._event(c, f"execution:{execution_id}", "status", data)
         return True
 
-    def confirm_step(self, execution_id: str, entry: dict[str, Any]) -> int:
-        """Journal a confirmed step (``entry["step"]``: its index); returns steps done."""
+    def journal_append(self, execution_id: str, entry: dict[str, Any]) -> int:
+        """Journal one entry the devices confirmed; returns the execution's steps done.
+
+        An entry with ``"event": "step_succeeded"`` completes step ``entry["step"]``:
+        ``steps_done`` and ``last_confirmed_step`` move with it in the same transaction.
+        """
         with self._tx() as c:
             seq = c.execute(
                 "SELECT COUNT(*) FROM journal WHERE execution_id = ?", (execution_id,)
@@ -452,13 +456,17 @@ class Store:
                 "INSERT INTO journal VALUES (?, ?, ?, ?)",
                 (execution_id, seq, _dumps(entry), time.time()),
             )
-            c.execute(
-                "UPDATE executions SET steps_done = ?, last_confirmed_step = ?, updated_at = ? "
-                "WHERE id = ?",
-                (seq + 1, entry.get("step", seq), time.time(), execution_id),
-            )
-            self._event(c, f"execution:{execution_id}", "step", entry)
-        return int(seq) + 1
+            if entry.get("event") == "step_succeeded" and isinstance(entry.get("step"), int):
+                c.execute(
+                    "UPDATE executions SET steps_done = ?, last_confirmed_step = ?, "
+                    "updated_at = ? WHERE id = ?",
+                    (entry["step"] + 1, entry["step"], time.time(), execution_id),
+                )
+            self._event(c, f"execution:{execution_id}", "journal", entry)
+            row = c.execute(
+                "SELECT steps_done FROM executions WHERE id = ?", (execution_id,)
+            ).fetchone()
+        return int(row[0])
 
     def request_abort(self, execution_id: str) -> None:
         with self._tx() as c:

@@ -1,0 +1,302 @@
+"""The robot over the hardware bridge: real devices, simulated ones, or both.
+
+:class:`BridgeRobot` holds one open :class:`~hw_bridge.client.ModuleClient` per
+module for the service's lifetime, keeps every link's dead-man fed from a background
+thread, runs plans with :class:`~hw_bridge.execute.PlanExecutor` and stops every relay
+on an emergency stop. :func:`robot_from_settings` builds it from the service settings:
+simulated modules (``hw_bridge.sim``, each on its own pseudo-terminal) start in the
+robot's last known state from the store, or in the paper's example when there is none.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from api.service.domain import Domain
+from api.service.robot import ExecutionOutcome, ModuleReading, OutcomeStatus, RobotKind
+from api.service.settings import ServiceSettings
+from api.service.store import Store
+from hw_bridge.calibration import calibrate
+from hw_bridge.client import ModuleClient, Reading
+from hw_bridge.codes import SensorStatus
+from hw_bridge.discovery import open_link
+from hw_bridge.execute import ExecutionSettings, JournalEntry, PlanExecutor
+from hw_bridge.plan_input import parse_plan
+from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
+from hw_bridge.sim.server import SimServer
+from topology.errors import BridgeError, ModurError
+from topology.units import deg_to_rad, rad_to_deg
+
+__all__ = ["DEFAULT_SLG_DEG", "BridgeRobot", "robot_from_settings"]
+
+_log = logging.getLogger("modur.service.robot")
+KEEPALIVE_PERIOD_S = 0.05
+DEFAULT_SLG_DEG = (109.4712206,) * 6  # the regular tetrahedron
+_CONNECTOR_INDEX = {"A": 0, "B": 1, "C": 2, "D": 3}
+
+
+def _reading(reading: Reading) -> ModuleReading:
+    angles = tuple(
+        None if np.isnan(x) else round(float(rad_to_deg(float(x))), 3) for x in reading.slg_rad
+    )
+    bad = [f"SLG {i} sensor {s.name}" for i, s in enumerate(reading.status) if s != SensorStatus.OK]
+    faults = f"latched faults {reading.faults!r}" if reading.faults else None
+    detail = "; ".join([*bad, *([faults] if faults else [])]) or None
+    return ModuleReading(slg_deg=angles, ok=not bad, detail=detail)
+
+
+class BridgeRobot:
+    """Modules behind open clients; ``server`` hosts the simulated ones (if any)."""
+
+    def __init__(
+        self,
+        clients: Mapping[str, ModuleClient],
+        *,
+        kind: RobotKind,
+        server: SimServer | None = None,
+        settings: ExecutionSettings | None = None,
+    ) -> None:
+        self._clients = dict(clients)
+        self._kind: RobotKind = kind
+        self._server = server
+        self._settings = settings or ExecutionSettings()
+        self._lock = threading.Lock()
+        self._running: dict[str, PlanExecutor] = {}  # module id -> its executor
+        self._last: dict[str, ModuleReading] = {}
+        self._down: dict[str, str] = {}
+        self._stop = threading.Event()
+        self._keepalive = threading.Thread(target=self._feed, name="modur-keepalive", daemon=True)
+        self._keepalive.start()
+
+    @property
+    def kind(self) -> RobotKind:
+        return self._kind
+
+    @property
+    def module_ids(self) -> tuple[str, ...]:
+        return tuple(sorted(self._clients))
+
+    # ----------------------------------------------------------- keepalive
+    def _feed(self) -> None:
+        while not self._stop.wait(KEEPALIVE_PERIOD_S):
+            for module_id, client in list(self._clients.items()):
+                try:
+                    client.link.keepalive()
+                except BridgeError as exc:
+                    with self._lock:
+                        if module_id not in self._down:
+                            _log.warning("module %s: %s", module_id, exc)
+                        self._down[module_id] = str(exc)
+                else:
+                    with self._lock:
+                        self._down.pop(module_id, None)
+
+    # ------------------------------------------------------------- reading
+    def read(self) -> dict[str, ModuleReading]:
+        """Idle modules are read now; a module in an execution gives its last reading."""
+        with self._lock:
+            busy = set(self._running)
+            last = dict(self._last)
+        out: dict[str, ModuleReading] = {}
+        started: list[str] = []
+        for module_id, client in sorted(self._clients.items()):
+            if module_id in busy:
+                previous = last.get(module_id)
+                out[module_id] = ModuleReading(
+                    slg_deg=None if previous is None else previous.slg_deg,
+                    ok=previous is not None and previous.ok,
+                    detail="in an execution: the last reading it confirmed",
+                )
+                continue
+            try:
+                client.begin_read()
+                started.append(module_id)
+            except BridgeError as exc:
+                out[module_id] = ModuleReading(slg_deg=None, ok=False, detail=str(exc))
+        for module_id in started:
+            try:
+                out[module_id] = _reading(self._clients[module_id].finish_read())
+            except BridgeError as exc:
+                out[module_id] = ModuleReading(slg_deg=None, ok=False, detail=str(exc))
+        with self._lock:
+            self._last.update({m: r for m, r in out.items() if m not in busy and r.ok})
+        return out
+
+    # ----------------------------------------------------------- executing
+    def execute(
+        self,
+        plan: dict[str, Any],
+        *,
+        on_step: Callable[[dict[str, Any]], None],
+        should_abort: Callable[[], bool],
+    ) -> ExecutionOutcome:
+        """Run ``plan`` with the bridge's executor; every journal entry goes to ``on_step``."""
+        executable = parse_plan(plan, source="plan")
+        clients = {m: self._clients[m] for m in executable.module_ids}
+        for client in clients.values():
+            client.clear_faults()  # a previous emergency stop or dead-man trip
+
+        def on_event(entry: JournalEntry) -> None:
+            data = entry.to_json()
+            self._remember(data)
+            on_step(data)
+
+        executor = PlanExecutor(executable, clients, settings=self._settings, on_event=on_event)
+        with self._lock:
+            for module_id in clients:
+                self._running[module_id] = executor
+        done = threading.Event()
+        watcher = threading.Thread(
+            target=self._watch, args=(executor, should_abort, done), daemon=True
+        )
+        watcher.start()
+        try:
+            result = executor.run()
+        finally:
+            done.set()
+            watcher.join()
+            with self._lock:
+                for module_id in clients:
+                    self._running.pop(module_id, None)
+        status: OutcomeStatus = "failed"  # queued or running: not expected after run()
+        if result.status.value in ("succeeded", "failed", "aborted", "interrupted"):
+            status = result.status.value  # type: ignore[assignment]
+        error = None
+        if result.error is not None:
+            code = {"aborted": "execution_aborted", "interrupted": "execution_interrupted"}
+            error = {
+                "type": "https://modur.dev/problems/" + code.get(status, "execution_error"),
+                "title": f"Execution {status}",
+                "status": 409,
+                "detail": result.error,
+                "code": code.get(status, "execution_error"),
+                "steps_done": result.steps_done,
+            }
+        return ExecutionOutcome(status=status, error=error)
+
+    @staticmethod
+    def _watch(
+        executor: PlanExecutor, should_abort: Callable[[], bool], done: threading.Event
+    ) -> None:
+        while not done.wait(0.02):
+            if should_abort():
+                executor.cancel()
+                return
+
+    def _remember(self, entry: dict[str, Any]) -> None:
+        measured = entry.get("slg_deg")
+        if not isinstance(measured, dict):
+            return
+        with self._lock:
+            for module_id, angles in measured.items():
+                ok = all(a is not None for a in angles)
+                self._last[module_id] = ModuleReading(slg_deg=tuple(angles), ok=ok)
+
+    # ------------------------------------------------------------ stopping
+    def estop(self) -> dict[str, str | None]:
+        """STOP to every device now (running executions first), then confirm each."""
+        with self._lock:
+            executors = {id(e): e for e in self._running.values()}
+            busy = set(self._running)
+        for executor in executors.values():
+            executor.estop()
+        out: dict[str, str | None] = {}
+        for module_id, client in sorted(self._clients.items()):
+            try:
+                client.link.emergency_stop()
+                if module_id not in busy:
+                    client.estop()  # confirmed by its ACK
+                out[module_id] = None
+            except BridgeError as exc:
+                out[module_id] = str(exc)
+        return out
+
+    def close(self) -> None:
+        self._stop.set()
+        self._keepalive.join(timeout=1.0)
+        for client in self._clients.values():
+            with contextlib.suppress(BridgeError, OSError):
+                client.all_off()
+            with contextlib.suppress(BridgeError, OSError):
+                client.link.close()
+        if self._server is not None:
+            self._server.stop()
+
+
+# ------------------------------------------------------------------ building
+def _sim_specs(
+    module_ids: tuple[str, ...], known: Mapping[str, Any], locked: Mapping[str, frozenset[int]]
+) -> list[SimModuleSpec]:
+    specs = []
+    for module_id in module_ids:
+        angles = known.get(module_id) or DEFAULT_SLG_DEG
+        start = deg_to_rad(np.array(angles, dtype=float))
+        specs.append(SimModuleSpec(module_id, start, locked=locked.get(module_id, frozenset())))
+    return specs
+
+
+def _locked_connectors(configuration: dict[str, Any] | None) -> dict[str, frozenset[int]]:
+    out: dict[str, set[int]] = {}
+    for conn in (configuration or {}).get("connections", []):
+        if not conn.get("locked", True):
+            continue
+        for end in (conn.get("a", {}), conn.get("b", {})):
+            if "module" in end and end.get("connector") in _CONNECTOR_INDEX:
+                out.setdefault(end["module"], set()).add(_CONNECTOR_INDEX[end["connector"]])
+    return {m: frozenset(c) for m, c in out.items()}
+
+
+def robot_from_settings(settings: ServiceSettings, store: Store, domain: Domain) -> BridgeRobot:
+    """The robot the settings name: hardware ports, simulated ids, or the paper's example.
+
+    Simulated modules start where the store last saw them (their angles, their locked
+    connectors), else in the paper's example start state; each is calibrated there.
+
+    Raises:
+        BridgeError: a hardware port cannot be opened or reports another module.
+    """
+    configuration = store.robot_value("configuration")
+    known: dict[str, Any] = dict(store.robot_value("slg_deg") or {})
+    sim_ids = settings.sim_modules
+    if not sim_ids and not settings.hardware:
+        example = domain.example_start() if domain.example_start else None
+        if example is not None:
+            configuration = configuration or example
+            sim_ids = tuple(m["id"] for m in example["modules"])
+            for module in example["modules"]:
+                known.setdefault(module["id"], module["slg_deg"])
+    if configuration is not None:
+        for module in configuration.get("modules", []):
+            known.setdefault(module["id"], module["slg_deg"])
+    clients: dict[str, ModuleClient] = {}
+    server: SimServer | None = None
+    try:
+        for module_id, port in sorted(settings.hardware.items()):
+            clients[module_id] = ModuleClient(open_link(port, expect_id=module_id))
+        if sim_ids:
+            specs = _sim_specs(sim_ids, known, _locked_connectors(configuration))
+            server = start_sim_server(specs)
+            for spec in specs:
+                sim_port = server.modules[spec.module_id].port
+                assert sim_port is not None
+                client = ModuleClient(open_link(sim_port, expect_id=spec.module_id))
+                assert spec.start_slg_rad is not None
+                calibrate(client, spec.start_slg_rad)
+                clients[spec.module_id] = client
+    except (ModurError, OSError):
+        for client in clients.values():
+            client.link.close()
+        if server is not None:
+            server.stop()
+        raise
+    kind: RobotKind = (
+        "mixed" if sim_ids and settings.hardware else "simulated" if sim_ids else "hardware"
+    )
+    tolerance = ExecutionSettings(start_tolerance_rad=deg_to_rad(settings.start_tolerance_deg))
+    return BridgeRobot(clients, kind=kind, server=server, settings=tolerance)

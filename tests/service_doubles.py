@@ -1,0 +1,100 @@
+"""Test doubles for the service: a real but trivial planning function and a preview.
+
+The trivial planner makes one global rotation from the start's joint states to the
+goal's (same modules, same connections); ``max_expansions`` sets how long it
+"searches" (10 ms an expansion, calling ``should_stop`` and ``progress`` between),
+and a few seeds make it fail in the ways the service must handle.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from api.service import core_adapters
+from api.service.domain import Domain
+from topology.errors import InvalidProblem, NoPlanFound, PlanningCancelled
+from topology.plan import PlanDocument
+
+GOLDEN_PLAN = Path(__file__).parent / "data" / "paper_transition_plan.json"
+SEED_NO_PLAN = 13
+SEED_CRASH = 666
+SEED_BUG = 7
+RATE_DEG_S = 10.0
+
+
+def golden_plan() -> dict[str, Any]:
+    data: dict[str, Any] = json.loads(GOLDEN_PLAN.read_text())
+    return data
+
+
+def paper_start() -> dict[str, Any]:
+    start: dict[str, Any] = golden_plan()["start"]
+    return start
+
+
+def trivial_plan(
+    start: dict[str, Any],
+    goal: dict[str, Any],
+    options: dict[str, Any],
+    *,
+    should_stop: Callable[[], bool],
+    progress: Callable[[dict[str, Any]], None],
+) -> dict[str, Any]:
+    for i in range(int(options.get("max_expansions") or 1)):
+        if should_stop():
+            raise PlanningCancelled(f"cancelled after {i} expansions")
+        progress({"nodes_expanded": i + 1})
+        time.sleep(0.01)
+    if options["seed"] == SEED_NO_PLAN:
+        raise NoPlanFound("no plan within the limits")
+    if options["seed"] == SEED_CRASH:
+        os._exit(3)
+    if options["seed"] == SEED_BUG:
+        raise RuntimeError("a bug in the planner")
+    a, b = core_adapters.slg_of(start), core_adapters.slg_of(goal)
+    if set(a) != set(b):
+        raise InvalidProblem(
+            "start and goal have different modules", [f"{sorted(a)} vs {sorted(b)}"]
+        )
+    moving = {m: b[m] for m in b if max(abs(x - y) for x, y in zip(a[m], b[m], strict=True)) > 0}
+    span = max([abs(x - y) for m in moving for x, y in zip(a[m], b[m], strict=True)] or [0.0])
+    waypoints = [
+        {"t_s": 0.0, "slg_deg": {m: a[m] for m in moving}},
+        {"t_s": round(span / RATE_DEG_S + 0.01, 4), "slg_deg": moving},
+    ]
+    steps = (
+        [{"kind": "rotation", "modules": sorted(moving), "waypoints": waypoints}] if moving else []
+    )
+    doc = PlanDocument.model_validate(
+        {
+            "start": start,
+            "goal": goal,
+            "steps": steps,
+            "stats": {"nodes_expanded": int(options.get("max_expansions") or 1)},
+            "seed": options["seed"],
+        }
+    )
+    return doc.model_dump(mode="json")
+
+
+def simple_preview(plan: dict[str, Any]) -> str:
+    return f"<!doctype html><title>plan</title><p>{len(plan['steps'])} steps</p>"
+
+
+def test_domain() -> Domain:
+    return Domain(
+        check_configuration=core_adapters.check_configuration,
+        plan=trivial_plan,
+        replay=core_adapters.replay_report,
+        preview=simple_preview,
+        apply_changes=core_adapters.apply_changes,
+        slg_of=core_adapters.slg_of,
+        with_slg=core_adapters.with_slg,
+        topology_differences=core_adapters.topology_differences,
+        example_start=paper_start,
+    )
