@@ -100,7 +100,8 @@ def _run_job(
     t0 = time.monotonic()
     deadline = t0 + hard_deadline_s(float(options["time_limit_s"]))
     last_sent = [0.0]
-    _flags[slot] = 0
+    # The flag is reset by the service when it submits the job, never here: a cancel
+    # may arrive before this process picks the job up.
 
     def should_stop() -> bool:
         return bool(_flags[slot]) or time.monotonic() > deadline
@@ -239,7 +240,11 @@ class PlanningJobs:
             with contextlib.suppress(Exception):
                 job.future.result(timeout=max(0.0, deadline - time.monotonic()))
         if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            stuck = any(not job.future.done() for job in self._running.values())
+            processes = list(getattr(self._pool, "_processes", {}).values())
+            self._pool.shutdown(wait=not stuck, cancel_futures=True)
+            for process in processes if stuck else ():
+                process.terminate()  # a planner that ignored its stop flag
         self._progress.put(None)
         for thread in self._threads:
             thread.join(timeout=2.0)

@@ -6,9 +6,9 @@ plans as the plan document (``topology.plan``). Angles are degrees, times second
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 from api.service.problems import Problem, ProblemItem
 
@@ -29,7 +29,16 @@ __all__ = [
 
 PlanStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 ExecutionStatus = Literal["queued", "running", "succeeded", "failed", "aborted", "interrupted"]
-ConfigurationRef = dict[str, Any] | str
+
+
+def _configuration_or_id(value: Any) -> Any:
+    # One clear error instead of one per member of the union.
+    if not isinstance(value, dict | str):
+        raise ValueError("must be a configuration document (an object) or a configuration id")
+    return value
+
+
+ConfigurationRef = Annotated[dict[str, Any] | str, BeforeValidator(_configuration_or_id)]
 
 
 class _Request(BaseModel):

@@ -1,0 +1,60 @@
+"""Shared pieces of the service tests: an app on a temporary database, polling."""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fastapi.testclient import TestClient
+
+from api.service import ServiceSettings, create_app
+from kinematics.module import pose_to_slg, slg_to_pose
+from tests.service_doubles import paper_start, test_domain
+
+TERMINAL = {"succeeded", "failed", "cancelled", "aborted", "interrupted"}
+
+
+@contextmanager
+def service_client(db_path: Path, **settings: Any) -> Iterator[TestClient]:
+    app = create_app(ServiceSettings(db_path=db_path, **settings), domain=test_domain())
+    with TestClient(app, raise_server_exceptions=False) as client:
+        yield client
+
+
+def wait_final(client: Any, url: str, timeout_s: float = 20.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        body: dict[str, Any] = client.get(url).json()
+        if body["status"] in TERMINAL or time.monotonic() > deadline:
+            return body
+        time.sleep(0.05)
+
+
+def wait_status(client: Any, url: str, status: str, timeout_s: float = 20.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        body: dict[str, Any] = client.get(url).json()
+        if body["status"] == status or time.monotonic() > deadline:
+            return body
+        time.sleep(0.02)
+
+
+def moved_goal(by_deg: float = 3.0) -> dict[str, Any]:
+    """The paper's start with M_C's free connector C lifted by ``by_deg`` (phi_C), a
+    valid shape (the six angles derived from the pose): a one-step rotation."""
+    goal = copy.deepcopy(paper_start())
+    for m in goal["modules"]:
+        if m["id"] == "M_C":
+            pose, _ = slg_to_pose(np.radians(m["slg_deg"]), "D")
+            pose[3] += np.radians(by_deg)
+            m["slg_deg"] = [round(float(x), 6) for x in np.degrees(pose_to_slg(pose, "D"))]
+    return goal
+
+
+def plan_request(**extra: Any) -> dict[str, Any]:
+    return {"start": paper_start(), "goal": moved_goal(), **extra}

@@ -1,0 +1,176 @@
+"""Executions over the HTTP API on simulated modules (real ptys, the bridge's executor)."""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from tests.service_doubles import golden_plan, paper_start
+from tests.service_helpers import moved_goal, service_client, wait_final, wait_status
+
+TOKEN = "test-token-0123"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[TestClient]:
+    with service_client(tmp_path / "db.sqlite3", token=TOKEN) as c:
+        yield c
+
+
+def _plan(client: TestClient, start: dict[str, Any], goal: dict[str, Any]) -> str:
+    r = client.post("/plans", json={"start": start, "goal": goal})
+    done = wait_final(client, r.headers["location"])
+    assert done["status"] == "succeeded", done
+    return str(done["id"])
+
+
+def _execute(client: TestClient, plan_id: str) -> str:
+    r = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH)
+    assert r.status_code == 202, r.text
+    assert r.headers["location"] == f"/executions/{r.json()['id']}"
+    return str(r.headers["location"])
+
+
+def _stored_plan(client: TestClient, plan: dict[str, Any]) -> str:
+    """A succeeded plan put straight into the store (a hand-built, replay-checked plan)."""
+    store = client.app.state.service.store  # type: ignore[attr-defined]
+    plan_id = store.create_plan({"start": plan["start"], "goal": plan["goal"], "options": {}})
+    store.start_plan(plan_id)
+    store.finish_plan(plan_id, "succeeded", plan=plan, stats=plan["stats"])
+    return str(plan_id)
+
+
+def test_execution_moves_the_robot_and_journals_every_step(client: TestClient) -> None:
+    goal = moved_goal(3.0)
+    location = _execute(client, _plan(client, paper_start(), goal))
+    done = wait_final(client, location)
+    assert done["status"] == "succeeded" and done["error"] is None
+    assert done["steps_total"] == 1 and done["steps_done"] == 1 and done["last_confirmed_step"] == 0
+    events = [e["event"] for e in done["journal"]]
+    assert events[:2] == ["started", "start_checked"] and events[-1] == "finished"
+    assert "step_succeeded" in events
+    robot = client.get("/robot").json()
+    measured = robot["modules"]["M_C"]["slg_deg"]
+    want = next(m["slg_deg"] for m in goal["modules"] if m["id"] == "M_C")
+    assert max(abs(a - b) for a, b in zip(measured, want, strict=True)) < 1.5
+    assert robot["last_execution"] == done["id"]
+    assert robot["configuration"]["modules"][2]["slg_deg"] == measured
+
+
+def test_a_transition_changes_the_robots_topology(client: TestClient) -> None:
+    plan = golden_plan()
+    done = wait_final(client, _execute(client, _stored_plan(client, plan)), timeout_s=60.0)
+    assert done["status"] == "succeeded", done["error"]
+    assert [e["event"] for e in done["journal"] if e["event"] in ("connected", "released")] == [
+        "connected",
+        "released",
+    ]
+    connections = client.get("/robot").json()["configuration"]["connections"]
+    state = {
+        frozenset(f"{e['module']}.{e['connector']}" for e in (c["a"], c["b"]) if "module" in e): c[
+            "locked"
+        ]
+        for c in connections
+    }
+    assert state[frozenset({"M_C.C", "M_R.B"})] is True
+    assert state.get(frozenset({"M_P.C", "M_C.D"})) is not True
+    # the old start no longer matches the robot: executing it again is refused
+    again = client.post("/executions", json={"plan_id": _stored_plan(client, plan)}, headers=AUTH)
+    assert again.status_code == 409 and again.json()["code"] == "start_state_mismatch"
+
+
+def test_start_state_mismatch_moves_nothing(client: TestClient) -> None:
+    start = paper_start()
+    for m in start["modules"]:
+        if m["id"] == "M_C":
+            m["slg_deg"][1] -= 10.0
+    goal = copy.deepcopy(start)
+    goal["modules"][2]["slg_deg"][1] -= 1.0
+    before = client.get("/robot").json()["modules"]["M_C"]["slg_deg"]
+    r = client.post("/executions", json={"plan_id": _plan(client, start, goal)}, headers=AUTH)
+    assert r.status_code == 409 and r.headers["content-type"] == "application/problem+json"
+    body = r.json()
+    assert body["code"] == "start_state_mismatch"
+    assert body["errors"][0]["pointer"] == "#/modules/M_C/slg_deg/1"
+    assert "SLG_AC" in body["errors"][0]["detail"]
+    after = client.get("/robot").json()["modules"]["M_C"]["slg_deg"]
+    assert max(abs(a - b) for a, b in zip(before, after, strict=True)) < 0.5
+
+
+def test_one_execution_at_a_time_per_module(client: TestClient) -> None:
+    plan_id = _plan(client, paper_start(), moved_goal(20.0))
+    location = _execute(client, plan_id)
+    second = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH)
+    assert second.status_code == 409 and second.json()["code"] == "module_busy"
+    assert "M_C" in second.json()["detail"]
+    assert wait_final(client, location, timeout_s=30.0)["status"] == "succeeded"
+
+
+def test_abort_stops_the_motors(client: TestClient) -> None:
+    location = _execute(client, _plan(client, paper_start(), moved_goal(20.0)))
+    wait_status(client, location, "running")
+    time.sleep(0.3)
+    r = client.post(location + "/abort", headers=AUTH)
+    assert r.status_code in (200, 202) and r.json()["status"] in ("running", "aborted")
+    done = wait_final(client, location)
+    assert done["status"] == "aborted" and done["steps_done"] == 0
+    first = client.get("/robot").json()["modules"]["M_C"]["slg_deg"]
+    time.sleep(0.5)
+    second = client.get("/robot").json()["modules"]["M_C"]["slg_deg"]
+    assert max(abs(a - b) for a, b in zip(first, second, strict=True)) < 0.5  # nothing moves
+    finished = client.post(location + "/abort", headers=AUTH)
+    assert finished.status_code == 200 and finished.json()["status"] == "aborted"
+
+
+def test_estop_stops_everything(client: TestClient) -> None:
+    location = _execute(client, _plan(client, paper_start(), moved_goal(20.0)))
+    wait_status(client, location, "running")
+    r = client.post("/estop", headers=AUTH)
+    assert r.status_code == 200
+    body = r.json()
+    assert body["stopped"] == ["M_C", "M_P", "M_R"] and body["failed"] == {}
+    assert [location.rsplit("/", 1)[1]] == body["aborted_executions"]
+    assert wait_final(client, location)["status"] == "aborted"
+    # the next execution clears the latched stop and runs
+    robot = client.get("/robot").json()["configuration"]
+    done = wait_final(client, _execute(client, _plan(client, robot, moved_goal(3.0))))
+    assert done["status"] == "succeeded", done["error"]
+
+
+def test_robot_routes_need_the_token(client: TestClient) -> None:
+    plan_id = _plan(client, paper_start(), moved_goal(3.0))
+    for headers in ({}, {"Authorization": "Bearer wrong-token"}, {"Authorization": "Basic eA=="}):
+        for path, body in (("/executions", {"plan_id": plan_id}), ("/estop", None)):
+            r = client.post(path, json=body, headers=headers)
+            assert r.status_code == 401, (path, headers)
+            assert r.json()["code"] == "unauthorized"
+            assert r.headers["www-authenticate"].startswith("Bearer")
+    assert client.post("/executions/exec_x/abort").status_code == 401
+    assert client.get("/robot").status_code == 200  # reading is open
+
+
+def test_execution_of_an_unfinished_or_unknown_plan(client: TestClient) -> None:
+    r = client.post("/executions", json={"plan_id": "plan_nope"}, headers=AUTH)
+    assert r.status_code == 404 and r.json()["code"] == "not_found"
+    location = client.post(
+        "/plans", json={"start": paper_start(), "goal": moved_goal(), "max_expansions": 100_000}
+    ).headers["location"]
+    r = client.post("/executions", json={"plan_id": location.rsplit("/", 1)[1]}, headers=AUTH)
+    assert r.status_code == 409 and r.json()["code"] == "plan_not_succeeded"
+    client.post(location + "/cancel")
+
+
+def test_execution_events(client: TestClient) -> None:
+    location = _execute(client, _plan(client, paper_start(), moved_goal(3.0)))
+    with client.stream("GET", location + "/events") as r:
+        text = "".join(r.iter_text())
+    names = [line.split(": ", 1)[1] for line in text.splitlines() if line.startswith("event: ")]
+    assert names[0] == "status" and "journal" in names and names[-1] == "status"
+    assert '"status":"succeeded"' in text.rsplit("event: status", 1)[1]
