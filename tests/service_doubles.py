@@ -1,14 +1,16 @@
 """Test doubles for the service: a real but trivial planning function and a preview.
 
-The trivial planner makes one global rotation from the start's joint states to the
-goal's (same modules, same connections); ``max_expansions`` sets how long it
-"searches" (10 ms an expansion, calling ``should_stop`` and ``progress`` between),
-and a few seeds make it fail in the ways the service must handle.
+The trivial planner makes global rotations from the start's joint states to the goal's
+(same modules, same connections), one per 10 deg of the largest SLG change;
+``max_expansions`` sets how long it "searches" (10 ms an expansion, calling
+``should_stop`` and ``progress`` between), and a few seeds make it fail in the ways
+the service must handle.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from collections.abc import Callable
@@ -25,6 +27,7 @@ SEED_NO_PLAN = 13
 SEED_CRASH = 666
 SEED_BUG = 7
 RATE_DEG_S = 10.0
+STEP_DEG = 10.0
 
 
 def golden_plan() -> dict[str, Any]:
@@ -61,15 +64,17 @@ def trivial_plan(
         raise InvalidProblem(
             "start and goal have different modules", [f"{sorted(a)} vs {sorted(b)}"]
         )
-    moving = {m: b[m] for m in b if max(abs(x - y) for x, y in zip(a[m], b[m], strict=True)) > 0}
+    moving = sorted(m for m in b if a[m] != b[m])
     span = max([abs(x - y) for m in moving for x, y in zip(a[m], b[m], strict=True)] or [0.0])
-    waypoints = [
-        {"t_s": 0.0, "slg_deg": {m: a[m] for m in moving}},
-        {"t_s": round(span / RATE_DEG_S + 0.01, 4), "slg_deg": moving},
-    ]
-    steps = (
-        [{"kind": "rotation", "modules": sorted(moving), "waypoints": waypoints}] if moving else []
-    )
+    n = max(1, math.ceil(span / STEP_DEG))
+    steps, t = [], 0.0
+    for k in range(n if moving else 0):
+        here = {m: _between(a[m], b[m], k / n) for m in moving}
+        there = {m: _between(a[m], b[m], (k + 1) / n) for m in moving}
+        t_end = round(t + span / n / RATE_DEG_S + 0.01, 4)
+        waypoints = [{"t_s": t, "slg_deg": here}, {"t_s": t_end, "slg_deg": there}]
+        steps.append({"kind": "rotation", "modules": moving, "waypoints": waypoints})
+        t = t_end
     doc = PlanDocument.model_validate(
         {
             "start": start,
@@ -80,6 +85,10 @@ def trivial_plan(
         }
     )
     return doc.model_dump(mode="json")
+
+
+def _between(a: list[float], b: list[float], f: float) -> list[float]:
+    return [x + f * (y - x) for x, y in zip(a, b, strict=True)]
 
 
 def simple_preview(plan: dict[str, Any]) -> str:

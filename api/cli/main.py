@@ -19,9 +19,9 @@ __all__ = ["build_parser", "main"]
 def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
-    from api.cli import cmd_execute, cmd_experiment, cmd_hw, cmd_pose
+    from api.cli import cmd_execute, cmd_experiment, cmd_hw, cmd_pose, cmd_serve
 
-    return [cmd_pose, cmd_hw, cmd_execute, cmd_experiment]
+    return [cmd_pose, cmd_hw, cmd_execute, cmd_experiment, cmd_serve]
 
 
 def build_parser() -> argparse.ArgumentParser:

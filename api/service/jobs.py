@@ -13,11 +13,15 @@ a multiprocessing queue into the store (events for SSE and the plan's running st
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import functools
 import logging
 import math
 import multiprocessing as mp
+import os
 import queue
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -66,9 +70,26 @@ _flags: Any = None
 _progress: Any = None
 
 
-def _init_worker(flags: Any, progress_queue: Any) -> None:
+def _init_worker(flags: Any, progress_queue: Any, parent_pid: int) -> None:
     global _flags, _progress
     _flags, _progress = flags, progress_queue
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its workers itself
+    _die_with_parent(parent_pid)
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this worker when the service process dies, even by ``kill -9``: an orphaned
+    planner would keep a CPU busy for a job nobody will ever collect."""
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG (Linux)
+
+    def watch() -> None:  # the portable fallback
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="modur-parent-watch", daemon=True).start()
 
 
 def _warm(plan_fn: PlanFunction) -> str:
@@ -194,7 +215,7 @@ class PlanningJobs:
             self._workers,
             mp_context=self._ctx,
             initializer=_init_worker,
-            initargs=(self._flags, self._progress),
+            initargs=(self._flags, self._progress, os.getpid()),
         )
         for _ in range(self._workers):
             pool.submit(_warm, self._plan_fn)  # start and import before the first job

@@ -1,0 +1,143 @@
+"""``modur serve``: the planner service (HTTP API) on uvicorn.
+
+With no hardware named it serves simulated modules of the paper's transition
+experiment, so the whole system runs at once: plan, preview, execute, watch.
+The database (``--db``, default ``./modur.sqlite3``) keeps configurations, plans,
+executions and journals across restarts. The routes that move or stop the robot
+need ``Authorization: Bearer <token>`` when a token is set (``MODUR_TOKEN`` or
+``--token-file``); without one the service listens on loopback only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from api.cli.cmd_execute import parse_ports
+from topology.errors import InputError
+
+__all__ = ["register", "run", "serve", "settings_from_args"]
+
+TOKEN_ENV = "MODUR_TOKEN"
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "serve",
+        help="run the planner service (HTTP API; simulated modules unless hardware is named)",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    p.add_argument("--sim", metavar="M1,M2,..", help="simulate these module ids")
+    p.add_argument("--ports", metavar="M=PORT,..", help="real modules on these serial ports")
+    p.add_argument("--db", type=Path, default=Path("modur.sqlite3"), help="SQLite file")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (%(default)s)")
+    p.add_argument("--port", type=int, default=8000, help="TCP port, 0 for any (%(default)s)")
+    p.add_argument("--token-file", type=Path, help=f"bearer token file (else ${TOKEN_ENV})")
+    p.add_argument("--workers", type=int, default=1, help="planning processes (%(default)s)")
+    p.add_argument(
+        "--time-limit", type=float, default=60.0, metavar="S", help="default planning limit"
+    )
+    p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
+    p.set_defaults(func=run)
+
+
+def _token(args: argparse.Namespace) -> str | None:
+    if args.token_file is not None:
+        try:
+            token = args.token_file.read_text(encoding="utf-8").strip()
+        except OSError as exc:
+            raise InputError(f"--token-file {args.token_file}: {exc.strerror}") from exc
+        if not token:
+            raise InputError(f"--token-file {args.token_file}: the file is empty")
+        return token
+    return os.environ.get(TOKEN_ENV) or None
+
+
+def settings_from_args(args: argparse.Namespace) -> Any:
+    """The service settings the flags describe (checked)."""
+    from api.service.settings import ServiceSettings, parse_module_list
+
+    return ServiceSettings(
+        db_path=args.db,
+        host=args.host,
+        port=args.port,
+        token=_token(args),
+        sim_modules=parse_module_list(args.sim) if args.sim else (),
+        hardware=parse_ports(args.ports) if args.ports else {},
+        workers=args.workers,
+        default_time_limit_s=args.time_limit,
+        max_time_limit_s=max(3600.0, args.time_limit),
+    ).check()
+
+
+def _bind(host: str, port: int) -> socket.socket:
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host.strip("[]"), port))
+    except OSError as exc:
+        sock.close()
+        raise InputError(f"--host {host} --port {port}: cannot listen: {exc.strerror}") from exc
+    sock.listen(2048)
+    sock.set_inheritable(True)
+    return sock
+
+
+def _announce(server: Any, app: Any, url: str, settings: Any) -> None:
+    while not server.started:
+        if server.should_exit:
+            return
+        time.sleep(0.05)
+    service = app.state.service
+    kind = service.robot.kind if service is not None else "?"
+    modules = ", ".join(service.robot.module_ids) if service is not None else "?"
+    print(f"modur serve: listening on {url}  (API docs {url}/docs, OpenAPI {url}/openapi.json)")
+    print(f"  database {settings.db_path.resolve()}; modules ({kind}): {modules or 'none'}")
+    if settings.token is None:
+        print("  no token: execution, abort and estop are open to anyone on this machine")
+    sys.stdout.flush()
+
+
+def serve(app: Any, settings: Any, *, log_level: str = "warning") -> int:
+    """Run ``app`` on uvicorn at the settings' host and port until SIGINT or SIGTERM.
+
+    Prints where it listens once the service has started. Returns the exit code.
+
+    Raises:
+        InputError: the address cannot be bound.
+    """
+    import uvicorn
+
+    sock = _bind(settings.host, settings.port)
+    host, port = sock.getsockname()[:2]
+    url = f"http://{f'[{host}]' if ':' in host else host}:{port}"
+    config = uvicorn.Config(app, log_level=log_level, access_log=log_level in ("debug", "info"))
+    server = uvicorn.Server(config)
+    threading.Thread(target=_announce, args=(server, app, url, settings), daemon=True).start()
+    # uvicorn shuts down gracefully on SIGTERM, then raises the signal again for the
+    # previous handler: this one, so that a requested stop exits 0.
+    previous = signal.signal(signal.SIGTERM, lambda *_: None)
+    try:
+        server.run(sockets=[sock])
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        sock.close()
+    if not server.started:
+        print("modur serve: the service did not start (see the log above)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    settings = settings_from_args(args)
+    from api.service import create_app
+
+    return serve(create_app(settings), settings, log_level=args.log_level)

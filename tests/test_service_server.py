@@ -1,0 +1,200 @@
+"""The service as a real uvicorn process on a free loopback port, driven with httpx.
+
+Includes the durability test: ``kill -9`` in the middle of a planning job and an
+execution, then a restart on the same database file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from api.cli.main import main as modur_main
+from tests.service_doubles import paper_start
+from tests.service_helpers import moved_goal, wait_final, wait_status
+
+ROOT = Path(__file__).resolve().parent.parent
+TOKEN = "process-token-42"
+
+
+class Server:
+    """``python -m tests.service_server`` (the service with the trivial planner)."""
+
+    def __init__(self, db: Path, *args: str, env: dict[str, str] | None = None) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "tests.service_server", "--db", str(db), "--port", "0", *args],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, **(env or {})},
+        )
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if "listening on" not in line:
+            self.proc.kill()
+            raise AssertionError(f"no listening line: {line!r} {self.proc.stderr.read()!r}")  # type: ignore[union-attr]
+        self.url = line.split("listening on ", 1)[1].split()[0]
+        assert self.url.startswith("http://127.0.0.1:")
+        self.http = httpx.Client(base_url=self.url, timeout=10.0)
+
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 15.0) -> tuple[int, str]:
+        self.http.close()
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            _, err = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+            raise
+        return self.proc.returncode, err
+
+
+@pytest.fixture
+def servers() -> Iterator[list[Server]]:
+    started: list[Server] = []
+    yield started
+    for server in started:
+        if server.proc.poll() is None:
+            server.stop(signal.SIGKILL)
+
+
+def _plan(http: httpx.Client, **extra: Any) -> httpx.Response:
+    return http.post("/plans", json={"start": paper_start(), "goal": moved_goal(), **extra})
+
+
+def test_serves_plans_and_events_and_stops_cleanly(tmp_path: Path, servers: list[Server]) -> None:
+    server = Server(tmp_path / "db.sqlite3")
+    servers.append(server)
+    assert server.http.get("/health").json()["status"] == "ok"
+    r = _plan(server.http, max_expansions=30)
+    assert r.status_code == 202
+    events = []
+    with server.http.stream("GET", r.headers["location"] + "/events") as stream:
+        assert stream.headers["content-type"].startswith("text/event-stream")
+        for line in stream.iter_lines():
+            if line.startswith("event: "):
+                events.append(line[7:])
+            if line.startswith("data: ") and '"status":"succeeded"' in line:
+                break
+    assert events[0] == "status" and "progress" in events and events[-1] == "status"
+    assert wait_final(server.http, r.headers["location"])["status"] == "succeeded"
+    code, err = server.stop(signal.SIGTERM)
+    assert code == 0, err
+    assert "Traceback" not in err
+
+
+def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]) -> None:
+    db = tmp_path / "db.sqlite3"
+    first = Server(db, "--token-file", str(_token_file(tmp_path)))
+    servers.append(first)
+    http = first.http
+    auth = {"Authorization": f"Bearer {TOKEN}"}
+    config = http.post("/configurations", json=paper_start()).json()["id"]
+    two_steps = wait_final(
+        http,
+        http.post("/plans", json={"start": paper_start(), "goal": moved_goal(20.0)}).headers[
+            "location"
+        ],
+    )
+    assert two_steps["status"] == "succeeded" and len(two_steps["plan"]["steps"]) == 2
+    long_plan = _plan(http, max_expansions=100_000).headers["location"]
+    wait_status(http, long_plan, "running")
+    queued = _plan(http).headers["location"]
+    keyed = http.post(
+        "/plans",
+        json={"start": paper_start(), "goal": moved_goal(), "seed": 5},
+        headers={"Idempotency-Key": "before-the-crash"},
+    )
+    assert keyed.status_code == 202
+    execution = http.post("/executions", json={"plan_id": two_steps["id"]}, headers=auth)
+    assert execution.status_code == 202
+    location = execution.headers["location"]
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:  # kill in the middle of the second step
+        body = http.get(location).json()
+        if body["steps_done"] == 1:
+            break
+        time.sleep(0.02)
+    assert body["steps_done"] == 1 and body["status"] == "running"
+    measured = http.get("/robot").json()["modules"]["M_C"]["slg_deg"]
+    first.proc.send_signal(signal.SIGKILL)
+    first.proc.wait(timeout=10)
+
+    second = Server(db, "--token-file", str(_token_file(tmp_path)))
+    servers.append(second)
+    http = second.http
+    assert http.get(f"/configurations/{config}").status_code == 200
+    assert http.get(f"/plans/{two_steps['id']}").json()["plan"] == two_steps["plan"]
+    again = http.get(long_plan).json()
+    assert again["status"] in ("queued", "running") and again["attempts"] <= 2
+    assert http.get(queued).json()["status"] == "queued"
+    replayed = http.post(
+        "/plans",
+        json={"start": paper_start(), "goal": moved_goal(), "seed": 5},
+        headers={"Idempotency-Key": "before-the-crash"},
+    )
+    assert replayed.status_code == 202 and replayed.json()["id"] == keyed.json()["id"]
+    interrupted = http.get(location).json()
+    assert interrupted["status"] == "interrupted"
+    assert interrupted["last_confirmed_step"] == 0 and interrupted["steps_done"] == 1
+    assert interrupted["error"]["code"] == "interrupted"
+    assert "last confirmed step 0" in interrupted["error"]["detail"]
+    assert [e["event"] for e in interrupted["journal"]].count("step_succeeded") == 1
+    robot = http.get("/robot").json()
+    # the simulated modules come back where the journal last saw them
+    back = robot["modules"]["M_C"]["slg_deg"]
+    assert max(abs(a - b) for a, b in zip(back, measured, strict=True)) < 12.0
+    assert robot["configuration"] is not None
+    # the long plan runs again and can still be cancelled; the queue moves on
+    http.post(long_plan + "/cancel")
+    assert wait_final(http, long_plan)["status"] == "cancelled"
+    assert wait_final(http, queued)["status"] == "succeeded"
+    assert wait_final(http, f"/plans/{keyed.json()['id']}")["status"] == "succeeded"
+    code, err = second.stop(signal.SIGTERM)
+    assert code == 0, err
+
+
+def _token_file(tmp_path: Path) -> Path:
+    path = tmp_path / "token"
+    path.write_text(TOKEN + "\n")
+    return path
+
+
+def test_token_guards_the_robot_over_http(tmp_path: Path, servers: list[Server]) -> None:
+    server = Server(tmp_path / "db.sqlite3", env={"MODUR_TOKEN": TOKEN})
+    servers.append(server)
+    assert server.http.post("/estop").status_code == 401
+    r = server.http.post("/estop", headers={"Authorization": f"Bearer {TOKEN}"})
+    assert r.status_code == 200 and r.json()["failed"] == {}
+    server.stop()
+
+
+def test_refuses_to_listen_beyond_loopback_without_a_token(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    monkeypatch.delenv("MODUR_TOKEN", raising=False)
+    code = modur_main(["serve", "--host", "0.0.0.0", "--db", str(tmp_path / "x.sqlite3")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "refusing to listen beyond loopback without a token" in err
+    assert not (tmp_path / "x.sqlite3").exists()
+
+
+def test_serve_flags_are_checked(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert modur_main(["serve", "--sim", "m1,,m2", "--db", str(tmp_path / "x")]) == 2
+    assert "--sim: item 2" in capsys.readouterr().err
+    assert modur_main(["serve", "--token-file", str(tmp_path / "none")]) == 2
+    assert "--token-file" in capsys.readouterr().err
+    assert json.dumps  # the module's imports stay used
