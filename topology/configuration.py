@@ -16,10 +16,10 @@ Example::
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -32,6 +32,7 @@ from topology.tree import SpanningTree, spanning_tree
 __all__ = ["Configuration", "Topology"]
 
 FloatArray = npt.NDArray[np.float64]
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,6 +53,7 @@ class Topology:
     docks: tuple[Dock, ...] = ()
     connections: tuple[Connection, ...] = ()
     _port_index: dict[Port, int] = field(init=False, repr=False)
+    _derived: dict[str, Any] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "module_ids", tuple(self.module_ids))
@@ -61,6 +63,7 @@ class Topology:
         if problems:
             raise StructureError("invalid topology: " + "; ".join(problems), problems)
         object.__setattr__(self, "_port_index", port_index)
+        object.__setattr__(self, "_derived", {})
 
     # --- queries -------------------------------------------------------------------
     @cached_property
@@ -112,6 +115,18 @@ class Topology:
     def input_connector(self, module_id: str) -> str | None:
         """The module's physical input connector (towards its parent), or None."""
         return self.tree.input_connector[self.index_of(module_id)]
+
+    def derived(self, name: str, compute: Callable[[Topology], _T]) -> _T:
+        """``compute(self)``, memoised under ``name`` for the life of this topology.
+
+        For data other layers derive from the structure alone (index arrays of the
+        kinematics, say), so joint-state changes, which share the topology, reuse it.
+        """
+        try:
+            value: _T = self._derived[name]
+        except KeyError:
+            value = self._derived[name] = compute(self)
+        return value
 
     @cached_property
     def canonical_key(self) -> str:

@@ -223,9 +223,18 @@ def parse_document(text: str | bytes) -> ConfigurationDocument:
     return document_from_data(data)
 
 
-def dump_document(document: ConfigurationDocument, *, indent: int | None = 2) -> str:
-    """The document as JSON text; ``parse_document(dump_document(d)) == d``."""
-    return json.dumps(document.model_dump(mode="json"), indent=indent) + "\n"
+def dump_document(document: ConfigurationDocument) -> str:
+    """The document as JSON text, one dock, module or connection per line, unset
+    optional fields (address, name) left out; ``parse_document(dump_document(d)) == d``."""
+    data = document.model_dump(mode="json", exclude_none=True)
+    lines = []
+    for key, value in data.items():
+        if isinstance(value, list) and value:
+            items = ",\n".join(f"    {json.dumps(item)}" for item in value)
+            lines.append(f"  {json.dumps(key)}: [\n{items}\n  ]")
+        else:
+            lines.append(f"  {json.dumps(key)}: {json.dumps(value)}")
+    return "{\n" + ",\n".join(lines) + "\n}\n"
 
 
 def configuration_json_schema() -> dict[str, Any]:
