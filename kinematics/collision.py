@@ -20,6 +20,7 @@ interference is the module constraints' business (:mod:`kinematics.constraints`)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final
 
@@ -83,9 +84,13 @@ class _Hits:
 
 
 def collision_free(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> BoolArray:
-    """True where no two modules overlap and no module is below the base plane; (...)."""
+    """True where no two modules overlap and no module is below the base plane; (...).
+
+    Stops testing a batch state at its first collision (cheap tests first), so
+    colliding states cost less than free ones.
+    """
     batch_shape = pose.module_frames.shape[:-3]
-    hits = _hits(pose, body)
+    hits = _hits(pose, body, first_only=True)
     free = np.ones(int(np.prod(batch_shape, dtype=np.intp)), dtype=bool)
     free[hits.batch] = False
     out: BoolArray = free.reshape(batch_shape)
@@ -95,28 +100,28 @@ def collision_free(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> Boo
 def find_collisions(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> list[Contact]:
     """Every colliding pair of modules (and module with the plane), its deepest contact.
 
-    Sorted by batch index, then modules in ``module_ids`` order.
+    Sorted by batch index, then modules in ``module_ids`` order (the plane last).
     """
     batch_shape = pose.module_frames.shape[:-3]
-    hits = _hits(pose, body)
+    h = _hits(pose, body, first_only=False)
     ids, names = pose.configuration.module_ids, body.element_names
-    deepest: dict[tuple[int, int, int], int] = {}
-    for k in range(len(hits.depth)):
-        key = (int(hits.batch[k]), int(hits.module_a[k]), int(hits.module_b[k]))
-        if key not in deepest or hits.depth[k] > hits.depth[deepest[key]]:
-            deepest[key] = k
+    partner = np.where(h.module_b < 0, len(ids), h.module_b)
+    order = np.lexsort((-h.depth, partner, h.module_a, h.batch))
+    keys = np.stack([h.batch, h.module_a, partner])[:, order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = np.any(keys[:, 1:] != keys[:, :-1], axis=0)
     contacts = []
-    n = len(ids)
-    for (b, ma, mb), k in sorted(deepest.items(), key=lambda t: (*t[0][:2], t[0][2] % (n + 1))):
+    for k in order[first]:
+        b, ma, mb = int(h.batch[k]), int(h.module_a[k]), int(h.module_b[k])
         index = tuple(int(i) for i in np.unravel_index(b, batch_shape)) if batch_shape else ()
         contacts.append(
             Contact(
                 index,
                 ids[ma],
-                names[int(hits.element_a[k])],
+                names[int(h.element_a[k])],
                 None if mb < 0 else ids[mb],
-                BASE_PLANE if mb < 0 else names[int(hits.element_b[k])],
-                float(hits.depth[k]),
+                BASE_PLANE if mb < 0 else names[int(h.element_b[k])],
+                float(h.depth[k]),
             )
         )
     return contacts
@@ -141,11 +146,13 @@ def _mated_codes(pose: AssemblyPose) -> tuple[np.ndarray, np.ndarray]:
     return mated, docked
 
 
-def _hits(pose: AssemblyPose, body: BodyModel) -> _Hits:
+def _hits(pose: AssemblyPose, body: BodyModel, *, first_only: bool) -> _Hits:
     el = body_elements(pose, body)
     mated, docked = _mated_codes(pose)
-    pair = _pair_hits(el, body, mated)
     plane = _plane_hits(el, body, docked)
+    hit_states = np.zeros(el.module_centres.shape[0], dtype=bool)
+    hit_states[plane[0]] = True
+    pair = _pair_hits(el, body, mated, hit_states if first_only else None)
     return _Hits(*(np.concatenate([p, q]) for p, q in zip(pair, plane, strict=True)))
 
 
@@ -157,12 +164,17 @@ def _plane_hits(el: BodyElements, body: BodyModel, docked: np.ndarray) -> tuple[
     return b, m, e, np.full(len(b), -1), np.zeros(len(b), dtype=np.intp), depth[b, m, e]
 
 
-def _pair_hits(el: BodyElements, body: BodyModel, mated: np.ndarray) -> tuple[np.ndarray, ...]:
+def _pair_hits(
+    el: BodyElements, body: BodyModel, mated: np.ndarray, hit_states: np.ndarray | None
+) -> tuple[np.ndarray, ...]:
+    """Colliding element pairs between modules. With ``hit_states`` (per batch state,
+    True once a collision is known), states are dropped at their first collision."""
     centres = el.module_centres  # (B, N, 3)
     n = centres.shape[1]
-    reach = 2 * body.bound_mm
-    dist = np.linalg.norm(centres[:, :, None, :] - centres[:, None, :, :], axis=-1)
-    b, i, j = np.nonzero((dist < reach) & np.triu(np.ones((n, n), dtype=bool), 1)[None])
+    reach = 2 * body.bound_mm + 1.0  # margin for the rounding of the squared distances
+    sq = np.einsum("bnk,bnk->bn", centres, centres)
+    dist2 = sq[:, :, None] + sq[:, None, :] - 2 * centres @ np.swapaxes(centres, 1, 2)
+    b, i, j = np.nonzero((dist2 < reach * reach) & np.triu(np.ones((n, n), dtype=bool), 1)[None])
     empty = np.zeros(0, dtype=np.intp)
     if len(b) == 0:
         return empty, empty, empty, empty, empty, np.zeros(0)
@@ -180,7 +192,7 @@ def _pair_hits(el: BodyElements, body: BodyModel, mated: np.ndarray) -> tuple[np
     exempt = both_pucks & (mated[ii, ei // 2 % 4] == 4 * jj + ej // 2 % 4)
     keep = ~exempt
     bb, ii, jj, ei, ej = bb[keep], ii[keep], jj[keep], ei[keep], ej[keep]
-    depth = -_element_gaps(el, bb, ii, ei, jj, ej)
+    depth = -_element_gaps(el, (bb, ii, ei, jj, ej), body.tolerance_mm, hit_states)
     hit = depth > body.tolerance_mm
     return bb[hit], ii[hit], ei[hit], jj[hit], ej[hit], depth[hit]
 
@@ -203,50 +215,55 @@ def _cross_join(
 
 def _element_gaps(
     el: BodyElements,
-    b: np.ndarray,
-    i: np.ndarray,
-    ei: np.ndarray,
-    j: np.ndarray,
-    ej: np.ndarray,
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    tolerance_mm: float,
+    hit_states: np.ndarray | None,
 ) -> FloatArray:
-    """Exact gaps (negative: overlap) between element ei of module i and ej of j."""
-    gaps = np.empty(len(b))
+    """Exact gaps (negative: overlap) between element ei of module i and ej of j,
+    cheapest kinds first; +inf for pairs skipped because their state already collides."""
+    b, i, ei, j, ej = pairs
+    gaps = np.full(len(b), np.inf)
     cap_i, cap_j = ei >= _N_PUCKS, ej >= _N_PUCKS
-    # capsule - capsule
-    k = cap_i & cap_j
-    if k.any():
-        si = el.segments[b[k], i[k], ei[k] - _N_PUCKS]
-        sj = el.segments[b[k], j[k], ej[k] - _N_PUCKS]
-        core = segment_segment_distance(si[:, 0], si[:, 1], sj[:, 0], sj[:, 1])
-        gaps[k] = core - 2 * el.band_ball_mm
-    # capsule - puck, either way round
-    for k, (bc, mc, ec), (bp, mp, ep) in (
-        (cap_i & ~cap_j, (b, i, ei), (b, j, ej)),
-        (~cap_i & cap_j, (b, j, ej), (b, i, ei)),
-    ):
+    stages: tuple[tuple[np.ndarray, Callable[[np.ndarray], FloatArray]], ...] = (
+        (
+            cap_i & cap_j,
+            lambda k: _capsule_capsule_gaps(el, (b[k], i[k], ei[k]), (b[k], j[k], ej[k])),
+        ),
+        (
+            cap_i & ~cap_j,
+            lambda k: _capsule_puck_gaps(el, (b[k], i[k], ei[k]), (b[k], j[k], ej[k])),
+        ),
+        (
+            ~cap_i & cap_j,
+            lambda k: _capsule_puck_gaps(el, (b[k], j[k], ej[k]), (b[k], i[k], ei[k])),
+        ),
+        (~cap_i & ~cap_j, lambda k: _puck_puck_gaps(el, (b[k], i[k], ei[k]), (b[k], j[k], ej[k]))),
+    )
+    for kind, gap_of in stages:
+        k = kind if hit_states is None else kind & ~hit_states[b]
         if k.any():
-            seg = el.segments[bc[k], mc[k], ec[k] - _N_PUCKS]
-            c, nrm = el.puck_centres[bp[k], mp[k], ep[k]], el.puck_normals[bp[k], mp[k], ep[k]]
-            gaps[k] = _capsule_puck_gaps(el, seg, c, nrm)
-    # puck - puck
-    k = ~cap_i & ~cap_j
-    if k.any():
-        gaps[k] = _puck_puck_gaps(
-            el,
-            el.puck_centres[b[k], i[k], ei[k]],
-            el.puck_normals[b[k], i[k], ei[k]],
-            el.puck_centres[b[k], j[k], ej[k]],
-            el.puck_normals[b[k], j[k], ej[k]],
-        )
+            gaps[k] = gap_of(k)
+            if hit_states is not None:
+                hit_states[b[k][gaps[k] < -tolerance_mm]] = True
     return gaps
 
 
-def _capsule_puck_gaps(
-    el: BodyElements, seg: FloatArray, centre: FloatArray, normal: FloatArray
-) -> FloatArray:
-    """Gaps between capsules (cores ``seg`` (M, 2, 3)) and pucks; exact where they may
-    touch. Pucks are flat: a capsule wholly on one side of a puck's slab is clear of it
-    (the common case beside a mated face), which spares the iterative distance."""
+_Element = tuple[np.ndarray, np.ndarray, np.ndarray]  # (state, module, element) indices
+
+
+def _capsule_capsule_gaps(el: BodyElements, a: _Element, b: _Element) -> FloatArray:
+    sa = el.segments[a[0], a[1], a[2] - _N_PUCKS]
+    sb = el.segments[b[0], b[1], b[2] - _N_PUCKS]
+    core = segment_segment_distance(sa[:, 0], sa[:, 1], sb[:, 0], sb[:, 1])
+    return core - 2 * el.band_ball_mm
+
+
+def _capsule_puck_gaps(el: BodyElements, capsule: _Element, puck: _Element) -> FloatArray:
+    """Gaps between capsules and pucks; exact where they may touch. Pucks are flat: a
+    capsule wholly on one side of a puck's slab is clear of it (the common case beside
+    a mated face), which spares the iterative distance."""
+    seg = el.segments[capsule[0], capsule[1], capsule[2] - _N_PUCKS]
+    centre, normal = el.puck_centres[puck], el.puck_normals[puck]
     reach = el.band_ball_mm + el.puck_ball_mm
     h = np.einsum("mek,mk->me", seg - centre[:, None, :], normal)
     clear = (h.min(axis=-1) > reach) | (h.max(axis=-1) < -reach)
@@ -259,10 +276,10 @@ def _capsule_puck_gaps(
     return gaps
 
 
-def _puck_puck_gaps(
-    el: BodyElements, c1: FloatArray, n1: FloatArray, c2: FloatArray, n2: FloatArray
-) -> FloatArray:
+def _puck_puck_gaps(el: BodyElements, first: _Element, second: _Element) -> FloatArray:
     """Gaps between pucks; a slab test first, the rim-sampled distance for the rest."""
+    c1, n1 = el.puck_centres[first], el.puck_normals[first]
+    c2, n2 = el.puck_centres[second], el.puck_normals[second]
     reach, a = 2 * el.puck_ball_mm, el.puck_disc_mm
     # how far disc 2 reaches out of its centre's offset from plane 1 (and vice versa)
     h12 = np.einsum("mk,mk->m", c2 - c1, n1)

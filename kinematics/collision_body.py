@@ -83,7 +83,11 @@ class BodyModel:
 
 
 DEFAULT_BODY: Final = BodyModel()
-_OTHERS: Final = tuple(tuple(k for k in range(4) if k not in pair) for pair in SLG_PAIRS)
+_I: Final = np.array([a for a, _ in SLG_PAIRS])
+_J: Final = np.array([b for _, b in SLG_PAIRS])
+_OTHER_A, _OTHER_B = (
+    np.array([[k for k in range(4) if k not in pair][m] for pair in SLG_PAIRS]) for m in (0, 1)
+)
 
 
 @dataclass(frozen=True)
@@ -114,19 +118,19 @@ def _band_tangents(p: FloatArray) -> tuple[FloatArray, FloatArray]:
     antipodal connectors (any half circle joins them) the band is taken on the side
     away from the other two connectors, where the crossing constraint leaves room.
     """
-    i = np.array([a for a, _ in SLG_PAIRS])
-    j = np.array([b for _, b in SLG_PAIRS])
-    pi, pj = p[:, :, i], p[:, :, j]
-    cos = np.sum(pi * pj, axis=-1)
-    sin = np.linalg.norm(np.cross(pi, pj), axis=-1)
-    delta = np.arctan2(sin, cos)
+    pi, pj = p[:, :, _I], p[:, :, _J]
+    cos = np.clip(np.einsum("...k,...k->...", pi, pj), -1.0, 1.0)
+    sin = np.sqrt(1.0 - cos * cos)
     e = pj - cos[..., None] * pi
-    others = np.array(_OTHERS)
-    away = -(p[:, :, others[:, 0]] + p[:, :, others[:, 1]])
-    away -= np.sum(away * pi, axis=-1, keepdims=True) * pi
-    e = np.where((sin > 1e-6)[..., None], e, away)
-    e /= np.maximum(np.linalg.norm(e, axis=-1, keepdims=True), 1e-300)
-    return delta, e
+    flat = sin < 1e-6
+    if flat.any():
+        away = -(p[:, :, _OTHER_A] + p[:, :, _OTHER_B])
+        away -= np.einsum("...k,...k->...", away, pi)[..., None] * pi
+        away /= np.maximum(np.linalg.norm(away, axis=-1, keepdims=True), 1e-300)
+        e = np.where(flat[..., None], away, e / np.maximum(sin, 1e-300)[..., None])
+    else:
+        e /= sin[..., None]
+    return np.arccos(cos), e
 
 
 def body_elements(pose: AssemblyPose, body: BodyModel = DEFAULT_BODY) -> BodyElements:
@@ -148,7 +152,7 @@ def body_elements(pose: AssemblyPose, body: BodyModel = DEFAULT_BODY) -> BodyEle
     span = np.maximum(delta - 2 * trim, 0.0)
     t = trim + span[..., None] * (np.arange(s_count + 1) / s_count)  # (B, N, 6, S+1)
     radius = 2 * body.band_centre_mm / (1 + np.cos(span / (2 * s_count)))
-    pi = p[:, :, [a for a, _ in SLG_PAIRS]]
+    pi = p[:, :, _I]
     direction = np.cos(t)[..., None] * pi[..., None, :] + np.sin(t)[..., None] * e[..., None, :]
     points = centres[:, :, None, None, :] + radius[..., None, None] * direction
     segments = np.stack([points[..., :-1, :], points[..., 1:, :]], axis=-2)
@@ -156,7 +160,8 @@ def body_elements(pose: AssemblyPose, body: BodyModel = DEFAULT_BODY) -> BodyEle
 
     rho = body.band_half_thickness_mm
     seg_mid = segments.mean(axis=-2)
-    seg_r = 0.5 * np.linalg.norm(segments[..., 1, :] - segments[..., 0, :], axis=-1) + rho
+    half_chord = radius * np.sin(span / (2 * s_count))  # each capsule's half length
+    seg_r = np.repeat(half_chord, s_count, axis=-1) + rho
     puck_r = np.full(puck_c.shape[:-1], disc + eps)
     tilt = np.sqrt(np.maximum(0.0, 1.0 - puck_n[..., 2] ** 2))
     return BodyElements(

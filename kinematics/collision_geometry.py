@@ -69,7 +69,7 @@ def point_disc_distance(
     """Distance from points ``x`` (..., 3) to discs (centre, unit normal, radius)."""
     v = x - centre
     h = _dot(v, normal)
-    radial = np.linalg.norm(v - h[..., None] * normal, axis=-1)
+    radial = np.sqrt(np.maximum(_dot(v, v) - h * h, 0.0))
     out: FloatArray = np.hypot(h, np.maximum(radial - radius, 0.0))
     return out
 
@@ -81,13 +81,13 @@ def segment_disc_distance(
     normal: FloatArray,
     radius: FloatArray,
     *,
-    iterations: int = 24,
+    iterations: int = 20,
 ) -> FloatArray:
     """Distance between segments and discs.
 
     The distance to a convex set is convex along a line, so a golden-section search
     over the segment parameter converges to the minimum (to about 1e-7 of the segment
-    length after the default 24 iterations: under 0.1 um for a band segment).
+    length after the default 20 iterations: a few um for a band segment).
     """
     d = p1 - p0
     lo, hi = np.zeros(p0.shape[:-1]), np.ones(p0.shape[:-1])
@@ -139,7 +139,7 @@ def _rim_to_disc(
     best = grid[np.argmin(values, axis=-1)]
     step = 2 * math.pi / samples
     lo, hi = best - step, best + step
-    for _ in range(24):  # golden section in the bracket around the best sample
+    for _ in range(16):  # golden section in the bracket around the best sample
         m1, m2 = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
         left = f(m1) < f(m2)
         hi, lo = np.where(left, m2, hi), np.where(left, lo, m1)
