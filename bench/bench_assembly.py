@@ -109,20 +109,32 @@ def fk_baseline(cfg: Configuration) -> None:
         connector_frames(pose, tree.input_connector[i] or "D")
 
 
-def median_ms(fn: Callable[[], object], runs: int) -> float:
+def median_ms(fn: Callable[[], object], runs: int) -> tuple[float, float]:
+    """Medians of wall-clock and of process CPU time per call, in ms.
+
+    CPU time is the cost of the call itself; wall time also counts waiting for a core
+    when other processes share the machine.
+    """
     fn()  # warm up (numba, caches)
-    times = []
+    wall, cpu = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
+
+
+def _per(times: tuple[float, float], n: int) -> tuple[float, float]:
+    return times[0] / n, times[1] / n
 
 
 def measure(name: str, cfg: Configuration, runs: int) -> None:
     """Print the medians for one configuration."""
     fk = forward_kinematics(cfg)
-    fresh = cfg.with_joint_states(cfg.slg_rad + 1e-6)  # like sensed angles: not one shape
+    exact = cfg.with_joint_states(cfg.slg_rad.copy())  # a new object: only the plan is cached
+    # like sensed angles, six that are not quite one shape: the fit takes one more step
+    fresh = cfg.with_joint_states(cfg.slg_rad + 1e-6)
     batch = np.broadcast_to(fresh.slg_rad, (32, *cfg.slg_rad.shape)).copy()
     fk_batch = forward_kinematics(cfg, slg_rad=batch)
     other = renamed(cfg)
@@ -130,15 +142,19 @@ def measure(name: str, cfg: Configuration, runs: int) -> None:
     contacts = find_collisions(fk)
     few = max(runs // 10, 5)
     rows = [
-        ("forward kinematics", median_ms(lambda: forward_kinematics(fresh), runs)),
-        ("  baseline: module by module", median_ms(lambda: fk_baseline(fresh), few)),
+        ("forward kinematics", median_ms(lambda: forward_kinematics(exact), runs)),
+        (
+            "  sensed joint states (1e-6 rad off a shape)",
+            median_ms(lambda: forward_kinematics(fresh), runs),
+        ),
+        ("  baseline: module by module", median_ms(lambda: fk_baseline(exact), few)),
         (
             "  from poses (no fit)",
             median_ms(lambda: forward_kinematics(cfg, poses_rad=fk.poses_rad), runs),
         ),
         (
             "  batch of 32, per state",
-            median_ms(lambda: forward_kinematics(cfg, slg_rad=batch), few) / 32,
+            _per(median_ms(lambda: forward_kinematics(cfg, slg_rad=batch), few), 32),
         ),
         ("canonical key (uncached)", median_ms(lambda: canonical_key(cfg.topology), runs)),
         ("  same_topology, networkx VF2", median_ms(lambda: same_topology(cfg, other), few)),
@@ -149,18 +165,15 @@ def measure(name: str, cfg: Configuration, runs: int) -> None:
         ),
         (
             "  collision_free, batch of 32, per state",
-            median_ms(lambda: collision_free(fk_batch), few) / 32,
+            _per(median_ms(lambda: collision_free(fk_batch), few), 32),
         ),
     ]
     print(f"\n{name}: {len(cfg.module_ids)} modules, {len(contacts)} colliding pairs")
-    base = rows[1][1]
-    for label, ms in rows:
-        ratio = (
-            f"  ({base / ms:.0f}x faster than the baseline)"
-            if label == "forward kinematics"
-            else ""
-        )
-        print(f"  {label:<48} {ms:8.3f} ms{ratio}")
+    print(f"  {'':<48} {'wall ms':>8} {'cpu ms':>8}")
+    base_cpu = rows[2][1][1]
+    for label, (wall, cpu) in rows:
+        ratio = f"  ({base_cpu / cpu:.0f}x the baseline)" if label == "forward kinematics" else ""
+        print(f"  {label:<48} {wall:8.3f} {cpu:8.3f}{ratio}")
 
 
 def main() -> None:

@@ -27,12 +27,24 @@ import numpy.typing as npt
 from kinematics._types import FloatArray, Frames, Poses
 from kinematics.alignment import Alignment, measure_alignment
 from kinematics.constants import CONNECTOR_INDEX, TABLE_I, ModuleGeometry
-from kinematics.module import connector_frames, role_permutation, slg_permutation, slg_to_pose
+from kinematics.module import (
+    connector_frames,
+    pose_to_slg,
+    role_permutation,
+    slg_permutation,
+    slg_to_pose,
+)
 from topology.configuration import Configuration, Topology
 from topology.errors import StructureError
 from topology.parts import Dock, Port
 
-__all__ = ["AssemblyPose", "dock_frame", "forward_kinematics", "mating_transform"]
+__all__ = [
+    "AssemblyPose",
+    "dock_frame",
+    "forward_kinematics",
+    "joint_states_from_poses",
+    "mating_transform",
+]
 
 
 def dock_frame(dock: Dock) -> Frames:
@@ -98,6 +110,11 @@ class AssemblyPose:
             )
         i = topo.index_of(port.node)
         return self.connector_frames[..., i, CONNECTOR_INDEX[port.connector], :, :]
+
+    def alignment(self, a: Port, b: Port) -> Alignment:
+        """How far faces ``a`` and ``b`` (module connectors or docks) are from mating,
+        with the nearest deflection; batch shape (...)."""
+        return measure_alignment(self.port_frame(a), self.port_frame(b))
 
 
 @dataclass(frozen=True)
@@ -229,3 +246,21 @@ def _closures(plan: _Plan, world: Frames) -> Alignment:
     return measure_alignment(
         ends[..., 0, :, :, :], ends[..., 1, :, :, :], expected_quarters=plan.expected_quarters
     )
+
+
+def joint_states_from_poses(
+    configuration: Configuration, poses_rad: npt.ArrayLike, *, geometry: ModuleGeometry = TABLE_I
+) -> FloatArray:
+    """The (..., N, 6) physical SLG angles of pose parameters (..., N, 5) given, as in
+    :attr:`AssemblyPose.poses_rad`, relative to each module's input connector on the
+    configuration's spanning tree. The inverse of the fit in :func:`forward_kinematics`.
+    """
+    plan = _plan(configuration, geometry.L_mm)
+    poses = np.asarray(poses_rad, dtype=np.float64)
+    n = len(configuration.module_ids)
+    if poses.shape[-2:] != (n, 5):
+        raise StructureError(f"poses must have shape (..., {n}, 5), got {poses.shape}")
+    role_slg = pose_to_slg(poses, "D")
+    physical = np.empty_like(role_slg)
+    physical[..., np.arange(n)[:, None], plan.slg_perm] = role_slg
+    return physical

@@ -12,11 +12,14 @@ from __future__ import annotations
 import math
 from typing import Final
 
+import numpy as np
+
+from kinematics._types import BoolArray
 from kinematics.alignment import DEFAULT_ALIGNMENT_TOLERANCES, AlignmentTolerances
 from kinematics.assembly import AssemblyPose, forward_kinematics
-from kinematics.collision import DEFAULT_BODY, BodyModel, find_collisions
+from kinematics.collision import DEFAULT_BODY, BodyModel, collision_free, find_collisions
 from kinematics.constants import SLG_NAMES
-from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, check_poses
+from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, check_poses, valid_poses
 from topology.configuration import Configuration
 from topology.convert import configuration_from_document
 from topology.document import ConfigurationDocument
@@ -26,6 +29,7 @@ from topology.structure import structure_problems
 
 __all__ = [
     "DEFAULT_SLG_RESIDUAL_TOL_RAD",
+    "assembly_valid",
     "check_geometry",
     "document_problems",
     "geometry_problems",
@@ -39,6 +43,26 @@ _DESCRIPTION: Final = {
     "crossing": "opposite SLG arcs cross",
     "handedness": "mirror-image shape (eq. 5)",
 }
+
+
+def assembly_valid(
+    pose: AssemblyPose,
+    *,
+    limits: ConstraintLimits = DEFAULT_LIMITS,
+    tolerances: AlignmentTolerances = DEFAULT_ALIGNMENT_TOLERANCES,
+    body: BodyModel = DEFAULT_BODY,
+    slg_residual_tol_rad: float = DEFAULT_SLG_RESIDUAL_TOL_RAD,
+) -> BoolArray:
+    """True where a state has none of :func:`geometry_problems`; batch shape (...).
+
+    The fast form for a search: every module's shape consistent and within its
+    constraints, every connection closed, no overlap, nothing below the base plane.
+    """
+    ok: BoolArray = np.all(valid_poses(pose.poses_rad, limits), axis=-1)
+    ok &= np.all(pose.pose_residual_rad <= slg_residual_tol_rad, axis=-1)
+    ok &= np.all(pose.closure.within(tolerances), axis=-1)
+    ok &= collision_free(pose, body=body)
+    return ok
 
 
 def geometry_problems(

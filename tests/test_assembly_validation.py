@@ -150,3 +150,21 @@ def test_default_tolerances_3mm_2deg_5deg(
         assert int(m.quarters) == 1 and math.degrees(
             float(m.deflection_error_rad)
         ) == pytest.approx(5.0)
+
+
+def test_assembly_valid_agrees_with_the_problem_list_over_a_batch() -> None:
+    from kinematics.assembly import joint_states_from_poses
+    from kinematics.assembly_validation import assembly_valid
+
+    cfg = parse_configuration((EXAMPLES / "loop.json").read_text())
+    poses = forward_kinematics(cfg).poses_rad
+    np.testing.assert_allclose(joint_states_from_poses(cfg, poses), cfg.slg_rad, atol=1e-9)
+    rng = np.random.default_rng(11)
+    batch = poses + rng.normal(0.0, np.radians(1.5), size=(12, *poses.shape))
+    batch[0] = poses  # the example itself
+    slg = joint_states_from_poses(cfg, batch)
+    ok = assembly_valid(forward_kinematics(cfg, slg_rad=slg))
+    assert ok.shape == (12,) and ok[0]
+    expected = [not geometry_problems(cfg.with_joint_states(s)) for s in slg]
+    assert ok.tolist() == expected
+    assert not all(expected)  # some perturbed states open the loop
