@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -125,7 +126,9 @@ class _Plan:
     role_perm: npt.NDArray[np.intp]  # (N, 4) role -> physical connector order
     roots: npt.NDArray[np.intp]  # modules on docks
     root_frames: Frames  # (R, 4, 4) F_dock Rz(phi) Tz(L)
-    chain: tuple[tuple[int, int, int], ...]  # (module, parent, index into inner)
+    # per tree level below the docks: (modules, their parents, indices into inner), as
+    # ints for a level of one module (plain indexing is cheaper than fancy indexing)
+    levels: tuple[tuple[Any, Any, Any], ...]
     inner_parent: npt.NDArray[np.intp]  # (M,) parent module of each non-root module
     inner_connector: npt.NDArray[np.intp]  # (M,) parent connector index
     inner_step: Frames  # (M, 4, 4) Rz(phi) Tz(L)
@@ -161,7 +164,7 @@ def _build_plan(topo: Topology, L_mm: float) -> _Plan:
         role_perm=np.array([role_permutation(c) for c in inputs], dtype=np.intp).reshape(-1, 4),
         roots=np.array(roots, dtype=np.intp),
         root_frames=np.array(root_frames).reshape(-1, 4, 4),
-        chain=tuple((m, tree.parent_module[m], k) for k, m in enumerate(inner)),
+        levels=_levels(tree.depth, inner, tree.parent_module),
         inner_parent=np.array([tree.parent_module[m] for m in inner], dtype=np.intp),
         inner_connector=np.array(
             [CONNECTOR_INDEX[_port(tree.parent_port[m]).connector or "D"] for m in inner],
@@ -180,6 +183,23 @@ def _build_plan(topo: Topology, L_mm: float) -> _Plan:
         ).reshape(2, -1, 4, 4),
         expected_quarters=np.array([c.deflection_quarters for c in conns], dtype=np.intp),
     )
+
+
+def _levels(
+    depth: tuple[int, ...], inner: list[int], parent: tuple[int, ...]
+) -> tuple[tuple[Any, Any, Any], ...]:
+    by_depth: dict[int, list[tuple[int, int, int]]] = {}
+    for k, m in enumerate(inner):
+        by_depth.setdefault(depth[m], []).append((m, parent[m], k))
+    levels: list[tuple[Any, Any, Any]] = []
+    for d in sorted(by_depth):
+        rows = by_depth[d]
+        if len(rows) == 1:
+            levels.append(rows[0])
+        else:
+            modules, parents, ks = (np.array(col, dtype=np.intp) for col in zip(*rows, strict=True))
+            levels.append((modules, parents, ks))
+    return tuple(levels)
 
 
 def _port(port: Port | None) -> Port:
@@ -235,8 +255,8 @@ def _chain(plan: _Plan, local: Frames) -> Frames:
     frames[..., plan.roots, :, :] = plan.root_frames
     # the parent's connector frame times Rz(phi) Tz(L), for all children at once
     inner = local[..., plan.inner_parent, plan.inner_connector, :, :] @ plan.inner_step
-    for module, parent, k in plan.chain:
-        frames[..., module, :, :] = frames[..., parent, :, :] @ inner[..., k, :, :]
+    for modules, parents, ks in plan.levels:
+        frames[..., modules, :, :] = frames[..., parents, :, :] @ inner[..., ks, :, :]
     return frames
 
 
