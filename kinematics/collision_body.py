@@ -136,8 +136,9 @@ def _band_tangents(p: FloatArray) -> tuple[FloatArray, FloatArray]:
 def body_elements(pose: AssemblyPose, body: BodyModel = DEFAULT_BODY) -> BodyElements:
     """All collision elements of all modules of ``pose`` (batch flattened to B)."""
     n = pose.module_frames.shape[-3]
-    frames = pose.connector_frames.reshape(-1, n, 4, 4, 4)
-    centres = pose.module_frames.reshape(-1, n, 4, 4)[..., :3, 3]
+    states = int(np.prod(pose.module_frames.shape[:-3], dtype=np.intp))
+    frames = pose.connector_frames.reshape(states, n, 4, 4, 4)
+    centres = pose.module_frames.reshape(states, n, 4, 4)[..., :3, 3]
     p = frames[..., :3, 2]  # (B, N, 4, 3) outward connector axes
     eps = body.puck_ball_mm
     disc = body.connector_radius_mm - eps

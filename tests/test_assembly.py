@@ -166,3 +166,20 @@ def test_unlinked_modules_and_bad_shapes_are_refused() -> None:
         forward_kinematics(cfg)
     with pytest.raises(StructureError, match=r"\(\.\.\., 3, 6\)"):
         forward_kinematics(load("loop.json"), slg_rad=np.zeros((2, 6)))
+
+
+def test_empty_and_dock_only_configurations() -> None:
+    from kinematics.assembly_validation import assembly_valid, geometry_problems
+    from kinematics.collision import find_collisions
+
+    head = '{"format": "modur-configuration", "version": 1'
+    for text in (head + "}", head + ', "docks": [{"id": "d", "position_mm": [0, 0, 0]}]}'):
+        cfg = parse_configuration(text)
+        fk = forward_kinematics(cfg)
+        assert fk.centers_mm.shape == (0, 3) and fk.closure.position_error_mm.shape == (0,)
+        assert (
+            find_collisions(fk) == [] and geometry_problems(cfg) == [] and bool(assembly_valid(fk))
+        )
+    single = load("chains/chain_2.json").disconnect(Port("m1", "C"))  # m2 hangs from nothing
+    with pytest.raises(StructureError):
+        forward_kinematics(single)
