@@ -19,9 +19,27 @@ __all__ = ["build_parser", "main"]
 def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
-    from api.cli import cmd_execute, cmd_experiment, cmd_hw, cmd_pose, cmd_serve
+    from api.cli import (
+        cmd_execute,
+        cmd_experiment,
+        cmd_fk,
+        cmd_hw,
+        cmd_pose,
+        cmd_serve,
+        cmd_topology,
+        cmd_validate,
+    )
 
-    return [cmd_pose, cmd_hw, cmd_execute, cmd_experiment, cmd_serve]
+    return [
+        cmd_pose,
+        cmd_validate,
+        cmd_fk,
+        cmd_topology,
+        cmd_hw,
+        cmd_execute,
+        cmd_experiment,
+        cmd_serve,
+    ]
 
 
 def build_parser() -> argparse.ArgumentParser:
