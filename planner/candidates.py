@@ -1,0 +1,194 @@
+"""Transitions at the level of topology: which are possible, and how far from the goal.
+
+A transition moves M_C (the *mover*, whose input is on a connector of the module M_P)
+onto a free connector of another module M_R (the *target*): the mover's free
+connector is mated to the target's at a deflection of 0, 90, 180 or 270 deg, then
+M_P is released. The mover's subtree moves with it. Not offered: a mover on a dock
+(docks are never released), a target inside the mover's subtree, M_R = M_P (two
+modules share one connection at most), and a mover whose subtree is held by a loop
+to the rest.
+
+The heuristic counts the goal's module-module connections the topology lacks; a
+transition makes one connection and removes one, so no plan needs fewer transitions
+(admissible and consistent). Matching up to renaming compares signatures (the two
+connector names and the deflection), which renaming cannot change; exact matching
+compares the connections themselves.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Hashable
+from dataclasses import dataclass
+from typing import Literal
+
+from planner.assembly import AssemblyModel
+from planner.space import subtree_of
+from topology.configuration import Topology
+from topology.parts import Connection, Connector, Port
+
+__all__ = [
+    "GoalMeasure",
+    "Match",
+    "TransitionSpec",
+    "apply_transition",
+    "transition_candidates",
+]
+
+Match = Literal["renaming", "exact"]
+
+
+@dataclass(frozen=True, slots=True, order=True)
+class TransitionSpec:
+    """One transition: ``mover.mover_connector`` mates ``target.target_connector``.
+
+    ``parent`` is M_P's port the mover leaves, ``mover_input`` the mover's connector
+    on it and ``released_quarters`` that connection's deflection (released at the end).
+    """
+
+    mover: str
+    mover_connector: Connector
+    target: str
+    target_connector: Connector
+    deflection_quarters: int
+    parent: Port
+    mover_input: Connector
+    released_quarters: int
+
+    @property
+    def connection(self) -> Connection:
+        """The connection the transition makes."""
+        return Connection(
+            Port(self.mover, self.mover_connector),
+            Port(self.target, self.target_connector),
+            self.deflection_quarters,
+        )
+
+    @property
+    def released(self) -> Connection:
+        """The connection the transition releases (M_P to the mover)."""
+        return Connection(self.parent, Port(self.mover, self.mover_input), self.released_quarters)
+
+    def __str__(self) -> str:
+        return (
+            f"{self.mover}.{self.mover_connector} -> {self.target}.{self.target_connector} "
+            f"({90 * self.deflection_quarters} deg), releasing {self.parent}"
+        )
+
+
+def apply_transition(topology: Topology, spec: TransitionSpec) -> Topology:
+    """The topology after ``spec``: the new connection made, the old one removed."""
+    made = topology.connect(
+        Port(spec.mover, spec.mover_connector),
+        Port(spec.target, spec.target_connector),
+        deflection_quarters=spec.deflection_quarters,
+    )
+    return made.disconnect(spec.parent)
+
+
+def _held_by_loop(model: AssemblyModel, inside: set[int]) -> bool:
+    for loop in model.off_tree:
+        ends = {loop.module_a, loop.module_b}
+        if len(ends & inside) == 1 or (loop.module_b < 0 and loop.module_a in inside):
+            return True
+    return False
+
+
+def transition_candidates(model: AssemblyModel) -> list[TransitionSpec]:
+    """Every transition the topology allows, in a deterministic order."""
+    topo = model.topology
+    ids = topo.module_ids
+    out: list[TransitionSpec] = []
+    for i in range(model.n_modules):
+        if model.parent[i] < 0:
+            continue
+        subtree = set(subtree_of(model, i))
+        if _held_by_loop(model, subtree):
+            continue
+        parent_port = topo.tree.parent_port[i]
+        assert parent_port is not None
+        mover_input = topo.tree.input_connector[i]
+        assert mover_input is not None
+        released = topo.connections[topo.tree.parent_connection[i]].deflection_quarters
+        for c in _free(topo, ids[i]):
+            for j in range(model.n_modules):
+                if j in subtree or j == model.parent[i]:
+                    continue
+                for r in _free(topo, ids[j]):
+                    for k in range(4):
+                        out.append(
+                            TransitionSpec(
+                                ids[i],
+                                c,
+                                ids[j],
+                                r,
+                                k,
+                                parent_port,
+                                mover_input,
+                                released,
+                            )
+                        )
+    return out
+
+
+def _free(topology: Topology, module_id: str) -> list[Connector]:
+    return [p.connector for p in topology.free_connectors(module_id) if p.connector is not None]
+
+
+def _signature(conn: Connection) -> Hashable:
+    a, b = sorted((str(conn.a.connector), str(conn.b.connector)))
+    return (a, b, conn.deflection_quarters)
+
+
+def _exact(conn: Connection) -> Hashable:
+    n = conn.normalized()
+    return (n.a, n.b, n.deflection_quarters)
+
+
+def _module_connections(topology: Topology) -> list[Connection]:
+    return [c for c in topology.connections if not c.a.is_dock and not c.b.is_dock and c.locked]
+
+
+class GoalMeasure:
+    """The heuristic towards one goal topology, and the goal test.
+
+    Args:
+        goal: the goal topology.
+        match: "renaming" (modules are interchangeable) or "exact" (by id).
+    """
+
+    def __init__(self, goal: Topology, match: Match) -> None:
+        self.goal = goal
+        self.match = match
+        self._code = _signature if match == "renaming" else _exact
+        self._goal_counts = Counter(self._code(c) for c in _module_connections(goal))
+        self._goal_key = goal.canonical_key if match == "renaming" else None
+
+    def counts(self, topology: Topology) -> Counter[Hashable]:
+        return Counter(self._code(c) for c in _module_connections(topology))
+
+    def heuristic(self, topology: Topology) -> int:
+        """Goal connections ``topology`` lacks (a lower bound of the transitions left)."""
+        return _missing(self._goal_counts, self.counts(topology))
+
+    def child_heuristic(self, counts: Counter[Hashable], spec: TransitionSpec) -> int:
+        """The heuristic after ``spec``, from the parent's connection ``counts``."""
+        after = counts.copy()
+        after[self._code(spec.released)] -= 1
+        after[self._code(spec.connection)] += 1
+        return _missing(self._goal_counts, after)
+
+    def key(self, topology: Topology) -> Hashable:
+        """Equal for topologies the search must treat as one node."""
+        if self.match == "renaming":
+            return topology.canonical_key
+        return topology
+
+    def is_goal(self, topology: Topology) -> bool:
+        if self.match == "renaming":
+            return topology.canonical_key == self._goal_key
+        return topology == self.goal
+
+
+def _missing(goal: Counter[Hashable], have: Counter[Hashable]) -> int:
+    return sum(max(0, n - have.get(k, 0)) for k, n in goal.items())

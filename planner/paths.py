@@ -1,0 +1,184 @@
+"""Collision-free joint motions with OMPL (the PyPI ``ompl`` package, nanobind bindings).
+
+The state is a vector of pose parameters of the moving modules (five per module, or
+fewer where a closed loop holds some fixed): valid SLG-angle states form a 5-D
+surface per module, so the six angles are never sampled. A plain Python callable is
+the validity checker; a termination condition built from the run's
+:class:`~planner.budget.Budget` stops OMPL at the deadline or on cancellation.
+
+OMPL objects never outlive :func:`plan_motion` (no module-level state, no cycles), so
+nanobind has nothing to report at exit; its log is silenced for the call.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Final
+
+import numpy as np
+import numpy.typing as npt
+
+from kinematics._types import FloatArray
+from planner.budget import Budget, RunStats
+from topology.errors import PathPlanningError
+
+__all__ = ["PLANNERS", "path_length", "plan_motion"]
+
+#: OMPL geometric planners selectable by name.
+PLANNERS: Final = (
+    "RRTConnect",
+    "RRT",
+    "RRTstar",
+    "PRM",
+    "PRMstar",
+    "KPIECE1",
+    "BKPIECE1",
+    "LBKPIECE1",
+    "BITstar",
+    "FMT",
+    "BFMT",
+)
+
+
+def _quiet() -> None:
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+
+
+def plan_motion(
+    q_start: npt.ArrayLike,
+    q_goal: npt.ArrayLike,
+    is_valid: Callable[[FloatArray], bool],
+    *,
+    lower: npt.ArrayLike,
+    upper: npt.ArrayLike,
+    planner: str = "RRTConnect",
+    time_limit_s: float = 1.0,
+    resolution_rad: float = 0.01,
+    seed: int = 1,
+    budget: Budget | None = None,
+    stats: RunStats | None = None,
+    simplify: bool = True,
+) -> FloatArray:
+    """A path of states (n, d) from ``q_start`` to ``q_goal``, every motion valid.
+
+    Args:
+        q_start, q_goal: (d,) states inside the bounds, both valid.
+        is_valid: True when a state is valid (called by OMPL for every check).
+        lower, upper: (d,) bounds of the state space.
+        planner: one of :data:`PLANNERS`.
+        time_limit_s: OMPL's time for this motion (also bounded by ``budget``).
+        resolution_rad: largest step between two states OMPL checks along a motion
+            (the Euclidean norm in the state space).
+        seed: OMPL's random seed (> 0 is used as is; 0 becomes 1).
+        budget, stats: the run's deadline and counters.
+        simplify: shortcut and smooth the path (every state still checked).
+
+    Returns:
+        (n, d) states, the first ``q_start`` and the last ``q_goal``.
+
+    Raises:
+        PathPlanningError: an unknown planner, an invalid start or goal, or no exact
+            path within the time.
+        PlanningTimeout, PlanningCancelled: from ``budget``.
+    """
+    start = np.asarray(q_start, dtype=np.float64)
+    goal = np.asarray(q_goal, dtype=np.float64)
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    if planner not in PLANNERS:
+        raise PathPlanningError(f"unknown OMPL planner {planner!r}; choose from {list(PLANNERS)}")
+    for name, q in (("start", start), ("goal", goal)):
+        if not (np.all(q >= lo) and np.all(q <= hi)):
+            raise PathPlanningError(f"the motion's {name} state lies outside its bounds")
+        if not is_valid(q):
+            raise PathPlanningError(f"the motion's {name} state is not valid")
+    if stats is None:
+        stats = RunStats()
+    with stats.timing("ompl"):
+        path = _solve(
+            start,
+            goal,
+            is_valid,
+            (lo, hi),
+            planner,
+            (time_limit_s, resolution_rad),
+            max(1, int(seed) % (2**31 - 1)),
+            budget,
+            simplify,
+        )
+    if budget is not None:
+        budget.check()
+    if path is None:
+        raise PathPlanningError(
+            f"OMPL {planner} found no collision-free path in {time_limit_s:g} s"
+        )
+    path[0], path[-1] = start, goal
+    return path
+
+
+def _solve(
+    start: FloatArray,
+    goal: FloatArray,
+    is_valid: Callable[[FloatArray], bool],
+    box: tuple[FloatArray, FloatArray],
+    planner: str,
+    limits: tuple[float, float],
+    seed: int,
+    budget: Budget | None,
+    simplify: bool,
+) -> FloatArray | None:
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    lo, hi = box
+    time_limit_s, resolution_rad = limits
+    _quiet()
+    ou.RNG.setSeed(seed)
+    d = len(start)
+    space = ob.RealVectorStateSpace(d)
+    bounds = ob.RealVectorBounds(d)
+    for k in range(d):
+        # OMPL needs a non-empty interval even for a parameter that does not move
+        bounds.setLow(k, float(lo[k]))
+        bounds.setHigh(k, float(max(hi[k], lo[k] + 1e-9)))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+
+    def check(state: object) -> bool:
+        q = np.fromiter((state[k] for k in range(d)), dtype=np.float64, count=d)  # type: ignore[index]
+        return bool(is_valid(q))
+
+    setup.setStateValidityChecker(check)
+    info = setup.getSpaceInformation()
+    extent = max(space.getMaximumExtent(), 1e-9)
+    info.setStateValidityCheckingResolution(min(1.0, resolution_rad / extent))
+    a, b = space.allocState(), space.allocState()
+    for k in range(d):
+        a[k], b[k] = float(start[k]), float(goal[k])
+    setup.setStartAndGoalStates(a, b)
+    setup.setPlanner(getattr(og, planner)(info))
+    deadline = time.monotonic() + time_limit_s
+
+    def stop() -> bool:
+        return time.monotonic() >= deadline or (budget is not None and budget.expired())
+
+    status = setup.solve(ob.PlannerTerminationCondition(stop))
+    if not setup.haveExactSolutionPath() or "Exact" not in str(status):
+        return None
+    if simplify:
+        remaining = max(0.0, min(0.25 * time_limit_s, deadline - time.monotonic()))
+        setup.simplifySolution(remaining if remaining > 0 else 1e-3)
+    path = setup.getSolutionPath()
+    return np.array(
+        [[path.getState(i)[k] for k in range(d)] for i in range(path.getStateCount())],
+        dtype=np.float64,
+    )
+
+
+def path_length(path: FloatArray) -> float:
+    """Euclidean length of a state path (n, d)."""
+    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=-1))) if len(path) > 1 else 0.0

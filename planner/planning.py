@@ -1,0 +1,221 @@
+"""The planner's entry point: from a start and a goal configuration to a plan document.
+
+:func:`plan` checks the problem, searches over configurations chaining transitions
+(A* or breadth-first, :mod:`planner.search`) with each transition realised lazily
+(inverse kinematics and an OMPL path, :mod:`planner.transition`), appends a rotation
+to the goal joint states when asked (:mod:`planner.rotation`), and writes the plan.
+
+>>> from planner import PlanOptions, plan
+>>> document = plan(start, goal, PlanOptions(seed=1))  # doctest: +SKIP
+>>> [step.kind for step in document.steps]  # doctest: +SKIP
+['transition']
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable, Hashable, Iterator
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from kinematics.module import slg_to_pose
+from planner.budget import Budget, RunStats
+from planner.candidates import GoalMeasure, TransitionSpec, apply_transition, transition_candidates
+from planner.context import PlanContext, PlanState, StepDraft
+from planner.document import build_document
+from planner.options import ALL_MODULES, PlanOptions
+from planner.rotation import realize_rotation
+from planner.search import Candidate, search
+from planner.transition import realize_transition
+from planner.validation import configuration_problems
+from topology.canonical import module_mapping
+from topology.configuration import Configuration, Topology
+from topology.errors import InvalidProblem, NoPlanFound
+from topology.parts import Port
+from topology.plan import PlanDocument
+
+__all__ = ["plan"]
+
+
+@dataclass(frozen=True, eq=False)
+class _Node:
+    state: PlanState
+    draft: StepDraft | None = None
+
+
+def _without_released(topology: Topology) -> tuple[Topology, frozenset[tuple[Port, Port]]]:
+    """The topology without released connections, and those faces (still touching)."""
+    released = [c for c in topology.connections if not c.locked]
+    if not released:
+        return topology, frozenset()
+    kept = tuple(c for c in topology.connections if c.locked)
+    faces = frozenset((c.a, c.b) for c in released if not c.a.is_dock and not c.b.is_dock)
+    return Topology(topology.module_ids, topology.docks, kept), faces
+
+
+def _dock_signature(topology: Topology, exact: bool) -> Counter[Hashable]:
+    out: Counter[Hashable] = Counter()
+    for c in topology.connections:
+        if c.a.is_dock or c.b.is_dock:
+            dock, end = (c.a, c.b) if c.a.is_dock else (c.b, c.a)
+            out[(dock.node, end.node if exact else "", end.connector, c.deflection_quarters)] += 1
+    return out
+
+
+def _check_problem(start: Configuration, goal: Configuration, options: PlanOptions) -> None:
+    """Raise when the problem is malformed or has no plan for structural reasons."""
+    problems = [f"start: {p}" for p in configuration_problems(start)]
+    problems += [f"goal: {p}" for p in configuration_problems(goal)]
+    if problems:
+        raise InvalidProblem("the start or the goal is not a valid configuration", problems)
+    n_start, n_goal = len(start.module_ids), len(goal.module_ids)
+    if n_start != n_goal:
+        raise InvalidProblem(
+            f"the start has {n_start} modules and the goal {n_goal}",
+            [f"module counts differ: {n_start} != {n_goal}"],
+        )
+    exact = options.match == "exact"
+    if exact and set(start.module_ids) != set(goal.module_ids):
+        only = sorted(set(start.module_ids) ^ set(goal.module_ids))
+        raise InvalidProblem(
+            "exact matching needs the same module ids", [f"ids only on one side: {only}"]
+        )
+    if {d.id: d for d in start.docks} != {d.id: d for d in goal.docks}:
+        raise InvalidProblem("the start and the goal have different docks", ["docks differ"])
+    unknown = [m for m in options.goal_joint_states if m not in goal.module_ids]
+    if unknown and tuple(options.goal_joint_states) != ALL_MODULES:
+        raise InvalidProblem("goal_joint_states names unknown modules", [f"unknown: {unknown}"])
+    s_top, _ = _without_released(start.topology)
+    g_top, _ = _without_released(goal.topology)
+    if _dock_signature(s_top, exact) != _dock_signature(g_top, exact):
+        raise NoPlanFound(
+            "no plan: the modules on docks differ between start and goal, and a "
+            "transition never releases a dock"
+        )
+    if len(s_top.connections) != len(g_top.connections):
+        raise NoPlanFound(
+            f"no plan: a transition keeps the number of connections, but the start has "
+            f"{len(s_top.connections)} and the goal {len(g_top.connections)}"
+        )
+
+
+def _expand(measure: GoalMeasure) -> Callable[[_Node], Iterator[Candidate[TransitionSpec]]]:
+    def expand(node: _Node) -> Iterator[Candidate[TransitionSpec]]:
+        state = node.state
+        model = state.model
+        counts = measure.counts(state.topology)
+        _, conn_T = model.frames(state.poses)
+        topo = state.topology
+        for spec in transition_candidates(model):
+            h = measure.child_heuristic(counts, spec)
+            a = model.port_frame(conn_T, Port(spec.mover, spec.mover_connector))
+            b = model.port_frame(conn_T, Port(spec.target, spec.target_connector))
+            hint = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+            goal = h == 0 and measure.is_goal(apply_transition(topo, spec))
+            yield Candidate(action=spec, cost=1.0, heuristic=float(h), hint=hint, goal_hint=goal)
+
+    return expand
+
+
+def _goal_targets(
+    final: PlanState, goal: Configuration, goal_topology: Topology, options: PlanOptions
+) -> dict[str, np.ndarray]:
+    """Target pose parameters of the final state's modules, from the goal's joint states."""
+    wanted = options.goal_joint_states
+    if not wanted:
+        return {}
+    names = list(goal.module_ids) if tuple(wanted) == ALL_MODULES else list(wanted)
+    if options.match == "exact":
+        mapping = {m: m for m in goal.module_ids}
+    else:
+        found = module_mapping(goal_topology, final.topology)
+        if found is None:  # pragma: no cover - the search ended on a goal
+            raise NoPlanFound("the final topology does not match the goal")
+        mapping = found
+    out: dict[str, np.ndarray] = {}
+    for goal_id in names:
+        module = mapping[goal_id]
+        inp = final.model.input_connector[final.topology.index_of(module)]
+        pose, _ = slg_to_pose(goal.slg_of(goal_id), inp)
+        out[module] = pose
+    return out
+
+
+def plan(
+    start: Configuration,
+    goal: Configuration,
+    options: PlanOptions | None = None,
+    *,
+    should_stop: Callable[[], bool] | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> PlanDocument:
+    """Plan a reconfiguration from ``start`` to ``goal``.
+
+    Args:
+        start, goal: configurations (topology and joint states).
+        options: see :class:`PlanOptions`.
+        should_stop: polled between expansions and inside IK and OMPL; True cancels.
+        progress: called after every expansion with counters (a dict).
+
+    Returns:
+        The plan; its ``stats`` hold time_s, nodes_expanded, nodes_generated,
+        ik_calls, ik_time_s, ompl_calls, ompl_time_s and plan_length.
+
+    Raises:
+        InvalidProblem: the start or goal is invalid (``problems`` lists why), the
+            module counts differ, or the docks differ.
+        NoPlanFound: no plan within the limits (the message says which).
+        PlanningTimeout: the time limit ran out.
+        PlanningCancelled: ``should_stop`` returned True.
+    """
+    options = options if options is not None else PlanOptions()
+    t0 = time.perf_counter()
+    budget = Budget(max_time_s=options.time_limit_s, should_stop=should_stop)
+    _check_problem(start, goal, options)
+    settings = replace(options.settings, ompl_planner=options.ompl_planner)
+    stats = RunStats()
+    ctx = PlanContext(settings=settings, budget=budget, seed=options.seed, stats=stats)
+    start_topology, touching = _without_released(start.topology)
+    goal_topology, _ = _without_released(goal.topology)
+    measure = GoalMeasure(goal_topology, options.match)
+    first = _Node(PlanState(start.with_topology(start_topology), touching))
+
+    def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
+        done = realize_transition(ctx, node.state, spec, max_path_modules=options.max_path_modules)
+        return None if done is None else _Node(done[0], done[1])
+
+    result = search(
+        first,
+        expand=_expand(measure),
+        realize=realize,
+        is_goal=lambda n: measure.is_goal(n.state.topology),
+        key=lambda n: measure.key(n.state.topology),
+        strategy=options.planner,
+        max_expansions=options.max_expansions,
+        budget=budget,
+        seed=options.seed,
+        stats=stats,
+        progress=progress,
+    )
+    drafts = [n.draft for n in result.nodes if n.draft is not None]
+    targets = _goal_targets(result.nodes[-1].state, goal, goal_topology, options)
+    if targets:
+        _, draft = realize_rotation(
+            ctx, result.nodes[-1].state, targets, "to the goal joint states"
+        )
+        drafts.append(draft)
+    summary = stats.as_dict()
+    summary.update(
+        time_s=time.perf_counter() - t0,
+        plan_length=len(drafts),
+        transitions=sum(d.kind == "transition" for d in drafts),
+        planner=options.planner,
+        ompl_planner=options.ompl_planner,
+        match=options.match,
+    )
+    return build_document(
+        start, goal, drafts, stats=summary, seed=options.seed, motion=settings.motion
+    )

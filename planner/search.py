@@ -1,0 +1,229 @@
+"""Best-first search over any graph given as callables: A* and breadth-first.
+
+The search knows nothing of robots. A problem is four callables:
+
+* ``expand(node)`` yields :class:`Candidate` edges: an action, its cost, the
+  heuristic of the node it leads to and a tie-break hint, all known *before* the
+  (possibly expensive) child is built;
+* ``realize(node, action)`` builds the child, or returns None when the action turns
+  out infeasible. It runs only when the candidate is popped (deferred evaluation,
+  as in lazy PRM): candidates that never reach the front of the queue cost nothing;
+* ``is_goal(node)``, tested when a node is popped;
+* ``key(node)``: equal keys are one node (for configurations: the canonical key,
+  so renamed twins are one node).
+
+Priorities: A* pops the smallest ``g + h``, then the smallest ``h``, then the
+smallest hint; breadth-first pops the fewest actions, then the hint. The last
+tie-breaker is a number drawn from ``numpy.random.default_rng(seed)`` and then an
+insertion counter, so the same seed gives the same pops and the same result.
+
+>>> graph = {"a": ["b", "c"], "b": ["d"], "c": ["d"], "d": []}
+>>> result = search(
+...     "a",
+...     expand=lambda n: [Candidate(action=m) for m in graph[n]],
+...     realize=lambda n, m: m,
+...     is_goal=lambda n: n == "d",
+... )
+>>> result.nodes[0], result.nodes[-1], len(result.actions)
+('a', 'd', 2)
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections.abc import Callable, Hashable, Iterable
+from dataclasses import dataclass, field
+from typing import Any, Generic, Literal, TypeVar
+
+import numpy as np
+
+from planner.budget import Budget, RunStats
+from topology.errors import NoPlanFound
+
+__all__ = ["Candidate", "SearchResult", "Strategy", "search"]
+
+N = TypeVar("N")
+A = TypeVar("A")
+Strategy = Literal["astar", "bfs"]
+
+
+@dataclass(frozen=True, slots=True)
+class Candidate(Generic[A]):
+    """An edge offered by ``expand``.
+
+    Attributes:
+        action: what ``realize`` gets to build the child.
+        cost: the edge cost (> 0 for A*; ignored by breadth-first).
+        heuristic: a lower bound of the child's cost to a goal (A* only).
+        hint: tie-break among equal priorities, smaller first (e.g. a distance).
+        goal_hint: True when the child is expected to be a goal; tried first among
+            equal priorities.
+    """
+
+    action: A
+    cost: float = 1.0
+    heuristic: float = 0.0
+    hint: float = 0.0
+    goal_hint: bool = False
+
+
+@dataclass(frozen=True)
+class SearchResult(Generic[N, A]):
+    """The nodes from start to goal and the actions between them (one fewer)."""
+
+    nodes: list[N]
+    actions: list[A]
+    cost: float
+    stats: RunStats
+
+
+@dataclass(order=True)
+class _Entry:
+    priority: tuple[float, ...]
+    count: int
+    parent: int = field(compare=False)
+    action: Any = field(compare=False)
+    g: float = field(compare=False)
+    depth: int = field(compare=False)
+
+
+def _identity(node: Any) -> Any:
+    return node
+
+
+def search(
+    start: N,
+    *,
+    expand: Callable[[N], Iterable[Candidate[A]]],
+    realize: Callable[[N, A], N | None],
+    is_goal: Callable[[N], bool],
+    key: Callable[[N], Hashable] = _identity,
+    strategy: Strategy = "astar",
+    max_expansions: int | None = None,
+    budget: Budget | None = None,
+    seed: int = 0,
+    stats: RunStats | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> SearchResult[N, A]:
+    """Search from ``start`` to a node where ``is_goal`` holds.
+
+    Args:
+        start: the start node (tested for the goal first).
+        expand, realize, is_goal, key: the problem (see the module docstring).
+        strategy: "astar" (fewest total cost, guided by h) or "bfs" (fewest actions).
+        max_expansions: stop after this many expansions (None: no limit).
+        budget: the deadline and cancellation, checked between expansions.
+        seed: seeds the last tie-breaker.
+        stats: counters to add to (a new one if None).
+        progress: called after each expansion with a small dict of counters.
+
+    Returns:
+        The path found.
+
+    Raises:
+        NoPlanFound: the queue ran empty, or ``max_expansions`` were spent.
+        PlanningTimeout, PlanningCancelled: from ``budget``.
+    """
+    if strategy not in ("astar", "bfs"):
+        raise ValueError(f"unknown search strategy {strategy!r}")
+    stats = stats if stats is not None else RunStats()
+    rng = np.random.default_rng(seed)
+    counter = itertools.count()
+    nodes: list[N] = [start]
+    parents: list[tuple[int, A | None]] = [(-1, None)]
+    closed: set[Hashable] = set()
+    queue: list[_Entry] = []
+
+    def priority(g: float, depth: int, cand: Candidate[A]) -> tuple[float, ...]:
+        goal_first = 0.0 if cand.goal_hint else 1.0
+        if strategy == "bfs":
+            return (float(depth), goal_first, cand.hint, float(rng.random()))
+        return (g + cand.heuristic, cand.heuristic, goal_first, cand.hint, float(rng.random()))
+
+    def push_children(index: int, g: float, depth: int) -> None:
+        for cand in expand(nodes[index]):
+            g_child = g + cand.cost
+            entry = _Entry(
+                priority(g_child, depth + 1, cand),
+                next(counter),
+                index,
+                cand.action,
+                g_child,
+                depth + 1,
+            )
+            heapq.heappush(queue, entry)
+            stats.nodes_generated += 1
+
+    if budget is not None:
+        budget.check()
+    if is_goal(start):
+        return SearchResult([start], [], 0.0, stats)
+    closed.add(key(start))
+    push_children(0, 0.0, 0)
+    stats.nodes_expanded += 1
+    _report(progress, stats, queue, budget)
+    while queue:
+        if budget is not None:
+            budget.check()
+        if max_expansions is not None and stats.nodes_expanded >= max_expansions:
+            raise _exhausted(f"the expansion limit of {max_expansions} was reached", stats)
+        entry = heapq.heappop(queue)
+        child = realize(nodes[entry.parent], entry.action)
+        if child is None:
+            stats.nodes_rejected += 1
+            continue
+        child_key = key(child)
+        if child_key in closed:
+            continue
+        nodes.append(child)
+        parents.append((entry.parent, entry.action))
+        index = len(nodes) - 1
+        if is_goal(child):
+            return _result(nodes, parents, index, entry.g, stats)
+        closed.add(child_key)
+        push_children(index, entry.g, entry.depth)
+        stats.nodes_expanded += 1
+        _report(progress, stats, queue, budget)
+    raise _exhausted("every reachable node was expanded and none is a goal", stats)
+
+
+def _report(
+    progress: Callable[[dict[str, Any]], None] | None,
+    stats: RunStats,
+    queue: list[_Entry],
+    budget: Budget | None,
+) -> None:
+    if progress is None:
+        return
+    progress(
+        {
+            "nodes_expanded": stats.nodes_expanded,
+            "nodes_generated": stats.nodes_generated,
+            "nodes_rejected": stats.nodes_rejected,
+            "open": len(queue),
+            "time_s": budget.elapsed_s() if budget is not None else 0.0,
+        }
+    )
+
+
+def _exhausted(reason: str, stats: RunStats) -> NoPlanFound:
+    exc = NoPlanFound(f"no plan found: {reason}")
+    exc.stats = stats  # type: ignore[attr-defined]
+    return exc
+
+
+def _result(
+    nodes: list[N], parents: list[tuple[int, A | None]], index: int, cost: float, stats: RunStats
+) -> SearchResult[N, A]:
+    path: list[N] = []
+    actions: list[A] = []
+    while index >= 0:
+        path.append(nodes[index])
+        parent, action = parents[index]
+        if parent >= 0:
+            actions.append(action)  # type: ignore[arg-type]
+        index = parent
+    path.reverse()
+    actions.reverse()
+    return SearchResult(path, actions, cost, stats)

@@ -1,0 +1,278 @@
+"""The state space of one joint motion: which pose parameters move, and what is valid.
+
+A motion moves some modules' pose parameters (the *variables*; five per module at
+most) and carries their subtrees. Closed loops stay closed exactly by holding fixed
+the parameters that place the loop's connectors (:func:`frozen_parameters`): where a
+loop passes through a module's connectors X and Y, their relative frame must not
+change. A connector's frame in {O} depends on role A's elevation alone for role A,
+and on all four B and C parameters for roles B and C (each one's x axis points at the
+other, its Outer partner); role D, the input, is fixed in {O}.
+
+A state is valid when every moving module passes the four constraints (with the
+planning margin below 180 deg), nothing collides (:mod:`planner.bodies`), and every
+loop through a moved module still closes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Final
+
+import numpy as np
+import numpy.typing as npt
+
+from kinematics._types import BoolArray, FloatArray, Poses
+from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, valid_poses
+from kinematics.motion import DEFAULT_MOTION, MotionModel
+from planner.assembly import AssemblyModel, mate_transform
+from planner.bodies import PLANNING_BODY, BodyModel, CollisionQuery
+from topology.errors import PathPlanningError
+
+__all__ = [
+    "PLANNING_LIMITS",
+    "POSE_LOWER",
+    "POSE_UPPER",
+    "MotionSpace",
+    "closure_errors",
+    "densify",
+    "frozen_parameters",
+    "model_faces",
+    "subtree_of",
+    "timed",
+]
+
+#: The planning margin below 180 deg (docs/model.md: x_P is undefined at 180).
+PLANNING_LIMITS: Final = ConstraintLimits(delta_max_rad=math.radians(175.0))
+#: Bounds of the pose parameters (phi_A, phi_B, theta_B, phi_C, theta_C): every
+#: delta_XD = 90 deg + phi_X within [60, 180] deg; eq. (5) puts B at theta in
+#: (180, 360) deg and C in (0, 180) deg.
+POSE_LOWER: Final = np.radians([-30.1, -30.1, 180.0, -30.1, 0.0])
+POSE_UPPER: Final = np.radians([90.0, 90.0, 360.0, 90.0, 180.0])
+_ROLE_PARAMS: Final = {0: (0,), 1: (1, 2, 3, 4), 2: (1, 2, 3, 4), 3: ()}
+
+
+def subtree_of(model: AssemblyModel, module: int) -> list[int]:
+    """``module`` and its descendants in the spanning tree, parents first."""
+    inside = {module}
+    out = [module]
+    for m in model.order:
+        if int(model.parent[m]) in inside and int(m) not in inside:
+            inside.add(int(m))
+            out.append(int(m))
+    return out
+
+
+def _input_index(model: AssemblyModel, module: int) -> int:
+    return int(np.flatnonzero(model.perm[module] == 3)[0])
+
+
+def _chain_up(model: AssemblyModel, module: int, connector: int) -> list[tuple[int, int]]:
+    """(module, connector the chain enters it by) from ``module`` up to its dock."""
+    out: list[tuple[int, int]] = []
+    m, c = module, connector
+    while m >= 0:
+        out.append((m, c))
+        m, c = int(model.parent[m]), int(model.parent_connector[m])
+    return out
+
+
+def frozen_parameters(model: AssemblyModel) -> BoolArray:
+    """(N, 5) True where a pose parameter must hold still to keep every loop closed.
+
+    A loop runs from one end of its closing connection up the tree to the lowest
+    common ancestor (or to the docks) and down to the other end; on each module it
+    passes two connectors, whose relative frame is held.
+    """
+    frozen = np.zeros((model.n_modules, 5), dtype=bool)
+    for loop in model.off_tree:
+        side_a = _chain_up(model, loop.module_a, loop.connector_a)
+        side_b = _chain_up(model, loop.module_b, loop.connector_b) if loop.module_b >= 0 else []
+        where_b = {m: k for k, (m, _) in enumerate(side_b)}
+        used: dict[int, set[int]] = {}
+        for m, c in side_a:
+            if m in where_b:  # the lowest common ancestor: two of its connectors
+                used[m] = {c, side_b[where_b[m]][1]}
+                side_b = side_b[: where_b[m]]
+                break
+            used[m] = {c, _input_index(model, m)}
+        for m, c in side_b:
+            used[m] = {c, _input_index(model, m)}
+        for m, connectors in used.items():
+            for c in connectors:
+                frozen[m, list(_ROLE_PARAMS[int(model.perm[m][c])])] = True
+    return frozen
+
+
+def closure_errors(model: AssemblyModel, conn_T: FloatArray) -> FloatArray:
+    """Per loop-closing connection, (position mm, axis rad, twist rad) errors; (K, 3)."""
+    out = np.zeros((len(model.off_tree), 3))
+    for k, loop in enumerate(model.off_tree):
+        a = conn_T[loop.module_a, loop.connector_a]
+        b = loop.dock_T if loop.module_b < 0 else conn_T[loop.module_b, loop.connector_b]
+        assert b is not None
+        expected = a @ mate_transform(loop.deflection_rad, 0.0)
+        out[k, 0] = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+        out[k, 1] = float(np.arccos(np.clip(-a[:3, 2] @ b[:3, 2], -1.0, 1.0)))
+        out[k, 2] = float(np.arccos(np.clip(expected[:3, 0] @ b[:3, 0], -1.0, 1.0)))
+    return out
+
+
+@dataclass(eq=False)
+class MotionSpace:
+    """The variables of one motion and its validity test.
+
+    Args:
+        model: the topology's kinematic model.
+        base_poses: (N, 5) the joint state the motion starts from.
+        modules: the modules allowed to move (their non-frozen parameters move).
+        mated: (module, connector, module, connector) faces exempt from collision
+            tests (every connection, released faces still touching, the one about to
+            be made); connections of the model are added automatically.
+        limits: module constraints of moving modules.
+        body: the collision model.
+    """
+
+    model: AssemblyModel
+    base_poses: Poses
+    modules: Sequence[int]
+    mated: Iterable[tuple[int, int, int, int]] = ()
+    limits: ConstraintLimits = PLANNING_LIMITS
+    body: BodyModel = PLANNING_BODY
+    min_centre_mm: dict[tuple[int, int], float] = field(default_factory=dict)
+    variables: npt.NDArray[np.int64] = field(init=False)
+    moving: list[int] = field(init=False)
+    affected: list[int] = field(init=False)
+    query: CollisionQuery = field(init=False)
+    faces: list[tuple[int, int, int, int]] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.base_poses = np.array(self.base_poses, dtype=np.float64)
+        frozen = frozen_parameters(self.model)
+        pairs = [(m, p) for m in sorted(set(self.modules)) for p in range(5) if not frozen[m, p]]
+        self.variables = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        self.moving = sorted({int(m) for m, _ in pairs})
+        affected: set[int] = set()
+        for m in self.moving:
+            affected.update(subtree_of(self.model, m))
+        self.affected = sorted(affected)
+        n = self.model.n_modules
+        test_pairs = [
+            (i, j) for i in range(n) for j in range(i + 1, n) if i in affected or j in affected
+        ]
+        self.faces = list(self.mated) + model_faces(self.model)
+        self.query = CollisionQuery(n, test_pairs, self.faces, self.affected, self.body)
+        if self.limits != DEFAULT_LIMITS and not np.all(
+            valid_poses(self.base_poses[self.moving], self.limits)
+        ):
+            self.limits = DEFAULT_LIMITS  # the start sits in the margin: plan without it
+
+    @property
+    def dim(self) -> int:
+        return len(self.variables)
+
+    @property
+    def lower(self) -> FloatArray:
+        lo = POSE_LOWER[self.variables[:, 1]]
+        return np.minimum(lo, self.q0)
+
+    @property
+    def upper(self) -> FloatArray:
+        hi = POSE_UPPER[self.variables[:, 1]]
+        return np.maximum(hi, self.q0)
+
+    @property
+    def q0(self) -> FloatArray:
+        return self.base_poses[self.variables[:, 0], self.variables[:, 1]]
+
+    def poses(self, q: npt.ArrayLike) -> Poses:
+        """Full joint states (..., N, 5) for variable vectors (..., d)."""
+        qa = np.asarray(q, dtype=np.float64)
+        out = np.broadcast_to(self.base_poses, (*qa.shape[:-1], *self.base_poses.shape)).copy()
+        out[..., self.variables[:, 0], self.variables[:, 1]] = qa
+        return out
+
+    def first_problem(self, q: npt.ArrayLike, *, closure: bool = True) -> str | None:
+        """None when the state is valid, else what is wrong (module indices).
+
+        ``closure=False`` skips the loop-closure test (exact by construction: loops
+        hold their parameters), which OMPL's many checks do not need.
+        """
+        poses = self.poses(q)
+        ok = valid_poses(poses[self.moving], self.limits)
+        if not np.all(ok):
+            return f"module {self.moving[int(np.argmin(ok))]} breaks a constraint"
+        centres, conn_T = self.model.frames(poses)
+        hit = self.query.first_hit(centres, conn_T)
+        if hit is not None:
+            return f"modules {hit[0]} and {hit[1]} collide" if hit[1] >= 0 else "base contact"
+        for (i, j), d_min in self.min_centre_mm.items():
+            if np.linalg.norm(centres[i] - centres[j]) < d_min:
+                return f"modules {i} and {j} come nearer than {d_min:.1f} mm"
+        if closure and self.model.off_tree:
+            err = closure_errors(self.model, conn_T)
+            if np.any(err[:, 0] > 1e-3) or np.any(err[:, 1:] > 1e-5):
+                return "a loop opens"
+        return None
+
+    def is_valid(self, q: npt.ArrayLike) -> bool:
+        """The test OMPL calls: constraints and collisions (loops hold by construction)."""
+        return self.first_problem(q, closure=False) is None
+
+
+def model_faces(model: AssemblyModel) -> list[tuple[int, int, int, int]]:
+    """Faces of every locked connection between modules (tree and loops)."""
+    faces: list[tuple[int, int, int, int]] = []
+    for i in range(model.n_modules):
+        if model.parent[i] >= 0:
+            faces.append(
+                (int(model.parent[i]), int(model.parent_connector[i]), i, _input_index(model, i))
+            )
+    for loop in model.off_tree:
+        if loop.module_b >= 0:
+            faces.append((loop.module_a, loop.connector_a, loop.module_b, loop.connector_b))
+    return faces
+
+
+def densify(
+    space: MotionSpace,
+    path: FloatArray,
+    *,
+    max_step_rad: float,
+    check: bool = True,
+) -> FloatArray:
+    """Subdivide a state path (n, d) until no SLG of a moving module changes by more
+    than ``max_step_rad`` between two states; with ``check``, every state is validated.
+
+    Raises:
+        PathPlanningError: a state of the densified path is not valid.
+    """
+    out = [path[0]]
+    for a, b in itertools.pairwise(path):
+        n = 1
+        while True:
+            s = np.linspace(0.0, 1.0, n + 1)[:, None]
+            seg = a + s * (b - a)
+            slg = space.model.slg_of(space.poses(seg)[:, space.moving])
+            if np.max(np.abs(np.diff(slg, axis=0)), initial=0.0) <= max_step_rad:
+                break
+            n *= 2
+        out.extend(seg[1:])
+    dense = np.array(out)
+    if check:
+        for k, q in enumerate(dense):
+            problem = space.first_problem(q)
+            if problem is not None:
+                raise PathPlanningError(f"waypoint {k} of the motion is not valid: {problem}")
+    return dense
+
+
+def timed(
+    space: MotionSpace, path: FloatArray, t0_s: float, motion: MotionModel = DEFAULT_MOTION
+) -> tuple[FloatArray, FloatArray]:
+    """Times (n,) from ``t0_s`` and SLG angles (n, M, 6) of the moving modules."""
+    slg = space.model.slg_of(space.poses(path)[:, space.moving])
+    steps = np.max(np.abs(np.diff(slg, axis=0)), axis=(1, 2)) / motion.slg_rate_rad_s
+    return t0_s + np.concatenate([[0.0], np.cumsum(steps)]), slg
