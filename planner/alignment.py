@@ -75,7 +75,7 @@ def alignment_residual(
     mover: tuple[int, int],
     target: tuple[int, int],
     *,
-    deflection_rad: float,
+    deflection_rad: float | None,
     gap_mm: float,
     reg_mm_per_rad: float,
     q_ref: FloatArray,
@@ -86,14 +86,15 @@ def alignment_residual(
     Args:
         space: the motion's variables.
         mover, target: (module index, connector index) of the two faces.
-        deflection_rad: the deflection to reach.
+        deflection_rad: the deflection to reach (None: any, no twist term).
         gap_mm: the approach gap along the target's axis.
         reg_mm_per_rad: weight of the pull towards ``q_ref``.
         apart: module pairs that must keep their bodies apart (centres 2 L or more).
     """
     model = space.model
     L = model.L_mm
-    c, s = math.cos(deflection_rad), math.sin(deflection_rad)
+    c = math.cos(deflection_rad or 0.0)
+    s = math.sin(deflection_rad or 0.0)
     moving = space.moving
     pi = np.array([a for a, _ in apart], dtype=np.int64)
     pj = np.array([b for _, b in apart], dtype=np.int64)
@@ -117,6 +118,8 @@ def alignment_residual(
             pos = offset
         axis = turn * L * (fm[:, :3, 2] + zt)
         twist = turn * L * (fm[:, :3, 0] - (c * ft[:, :3, 0] + s * ft[:, :3, 1]))
+        if deflection_rad is None:
+            twist = twist[:, :0]
         margins = pose_margins(poses[:, moving], limits).reshape(len(q), -1)
         short = _MARGIN_WEIGHT * np.minimum(0.0, margins - np.tile(_MARGIN_TARGET, len(moving)))
         parts = [pos, axis, twist, short, reg_mm_per_rad * (q - q_ref)]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -141,6 +141,8 @@ class PlanContext:
         self.seed = int(seed)
         self.stats = stats if stats is not None else RunStats()
         self._calls = 0
+        #: (id of a state, faces) -> (that state, position-and-axis solution or None)
+        self.axis_cache: dict[tuple[int, Any], tuple[PlanState, FloatArray | None]] = {}
 
     @cached_property
     def table(self) -> WorkspaceTable:

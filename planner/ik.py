@@ -13,6 +13,7 @@ found first); the others perturb it with growing, seeded noise.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -23,7 +24,7 @@ from scipy.optimize import least_squares
 from kinematics._types import FloatArray
 from planner.budget import Budget, RunStats
 
-__all__ = ["IkOptions", "solve_ik"]
+__all__ = ["IkOptions", "IkOutcome", "solve_ik"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -32,16 +33,29 @@ class IkOptions:
 
     Attributes:
         starts: number of starts (the first is the given state).
-        max_nfev: residual evaluations per start (each a Jacobian batch too).
+        max_nfev: residual evaluations per start.
         spread_rad: standard deviation of the last start's perturbation; the others
             grow linearly up to it.
         fd_step: forward-difference step of the Jacobian, in rad.
+        give_up_after: starts after which a hopeless problem is abandoned ...
+        give_up_score: ... when the best ``score`` so far is still above this.
     """
 
     starts: int = 6
     max_nfev: int = 40
     spread_rad: float = 0.6
     fd_step: float = 1e-6
+    give_up_after: int = 3
+    give_up_score: float = 15.0
+
+
+@dataclass(frozen=True)
+class IkOutcome:
+    """The accepted solution (or None), and the best state seen by ``score``."""
+
+    q: FloatArray | None
+    best_q: FloatArray
+    best_score: float
 
 
 class _Stop(Exception):
@@ -56,11 +70,12 @@ def solve_ik(
     upper: npt.ArrayLike,
     accept: Callable[[FloatArray], bool],
     rng: np.random.Generator,
+    score: Callable[[FloatArray], float] | None = None,
     options: IkOptions = IkOptions(),
     budget: Budget | None = None,
     stats: RunStats | None = None,
-) -> FloatArray | None:
-    """The first accepted minimiser of ``|r(q)|^2`` over the starts, or None.
+) -> IkOutcome:
+    """Minimise ``|r(q)|^2`` from several starts until ``accept`` takes a solution.
 
     Args:
         residual: batched residual (B, d) -> (B, m).
@@ -68,6 +83,8 @@ def solve_ik(
         lower, upper: (d,) bounds.
         accept: the exact test of a candidate solution.
         rng: the source of the perturbed starts.
+        score: how far a solution is from the target (smaller is better; default the
+            residual norm); decides ``best_q`` and giving up.
         options: the effort.
         budget, stats: the run's deadline and counters (one IK call is counted).
 
@@ -81,56 +98,59 @@ def solve_ik(
     stats = stats if stats is not None else RunStats()
     with stats.timing("ik"):
         try:
-            return _multistart(residual, start, lo, hi, accept, rng, options, budget)
+            return _multistart(residual, start, (lo, hi), accept, score, rng, options, budget)
         except _Stop:
             pass
     assert budget is not None
     budget.check()
-    return None  # pragma: no cover - check() raised
+    raise AssertionError("unreachable")  # pragma: no cover - check() raised
 
 
 def _multistart(
     residual: Callable[[FloatArray], FloatArray],
     start: FloatArray,
-    lo: FloatArray,
-    hi: FloatArray,
+    box: tuple[FloatArray, FloatArray],
     accept: Callable[[FloatArray], bool],
+    score: Callable[[FloatArray], float] | None,
     rng: np.random.Generator,
     options: IkOptions,
     budget: Budget | None,
-) -> FloatArray | None:
+) -> IkOutcome:
+    lo, hi = box
     d = len(start)
     eye = np.eye(d) * options.fd_step
-    cache: dict[bytes, tuple[FloatArray, FloatArray]] = {}
-
-    def both(q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        k = q.tobytes()
-        hit = cache.get(k)
-        if hit is None:
-            if budget is not None and budget.expired():
-                raise _Stop
-            batch = np.vstack([q, q + eye])
-            r = residual(batch)
-            hit = (r[0], ((r[1:] - r[0]) / options.fd_step).T)
-            cache.clear()
-            cache[k] = hit
-        return hit
+    last: dict[bytes, FloatArray] = {}
 
     def value(q: FloatArray) -> FloatArray:
-        return both(q)[0]
+        k = q.tobytes()
+        if k not in last:
+            if budget is not None and budget.expired():
+                raise _Stop
+            last.clear()
+            last[k] = residual(q[None])[0]
+        return last[k]
 
     def jacobian(q: FloatArray) -> FloatArray:
-        return both(q)[1]
+        r0 = value(q)
+        r = residual(q + eye)
+        jac: FloatArray = ((r - r0) / options.fd_step).T
+        return jac
 
+    def scored(q: FloatArray) -> float:
+        return score(q) if score is not None else float(np.linalg.norm(value(q)))
+
+    best_q, best = start, math.inf
+    hi_safe = np.maximum(hi, lo + 1e-12)
     for s in range(options.starts):
         if budget is not None:
             budget.check()
+        if s >= options.give_up_after and best > options.give_up_score:
+            break
         if s == 0:
             x0 = start
         else:
             scale = options.spread_rad * s / max(1, options.starts - 1)
             x0 = np.clip(start + rng.normal(0.0, scale, d), lo, hi)
-        hi_safe = np.maximum(hi, lo + 1e-12)
         result = least_squares(
             value,
             x0,
@@ -142,5 +162,8 @@ def _multistart(
         )
         q = np.clip(result.x, lo, hi)
         if accept(q):
-            return q
-    return None
+            return IkOutcome(q, q, scored(q))
+        sc = scored(q)
+        if sc < best:
+            best_q, best = q, sc
+    return IkOutcome(None, best_q, best)

@@ -27,11 +27,11 @@ import numpy as np
 
 from kinematics._types import FloatArray
 from kinematics.constants import CONNECTOR_INDEX
-from planner.alignment import alignment_residual, face_error
+from planner.alignment import FaceError, alignment_residual, face_error
 from planner.assembly import AssemblyModel
 from planner.candidates import TransitionSpec, apply_transition
 from planner.context import PlanContext, PlanState, StepDraft
-from planner.ik import solve_ik
+from planner.ik import IkOutcome, solve_ik
 from planner.paths import plan_motion
 from planner.space import MotionSpace, densify, timed
 from planner.workspace import condition_2
@@ -124,11 +124,16 @@ def _solve_face(
     ctx: PlanContext,
     space: MotionSpace,
     ends: tuple[tuple[int, int], tuple[int, int]],
-    deflection_rad: float,
+    deflection_rad: float | None,
     gap_mm: float,
     q_start: FloatArray,
-) -> FloatArray | None:
-    """Inverse kinematics of one face alignment, accepted only if valid and exact."""
+) -> IkOutcome:
+    """Inverse kinematics of one face alignment.
+
+    ``deflection_rad=None`` aligns position and axis only (the relaxation shared by
+    the four deflections; accepted on alignment alone). Otherwise a solution counts
+    only if it is aligned within the tolerances and valid.
+    """
     settings = ctx.settings
     mover, target = ends
     residual = alignment_residual(
@@ -138,16 +143,27 @@ def _solve_face(
         deflection_rad=deflection_rad,
         gap_mm=gap_mm,
         reg_mm_per_rad=settings.reg_mm_per_rad if gap_mm == 0.0 else 4 * settings.reg_mm_per_rad,
-        q_ref=q_start,
+        q_ref=space.q0 if gap_mm == 0.0 else q_start,
         apart=_apart_pairs(space),
     )
+    L = space.model.L_mm
 
-    def accept(q: FloatArray) -> bool:
+    def errors(q: FloatArray) -> tuple[FaceError, float]:
         _, conn_T = space.model.frames(space.poses(q))
         fm, ft = conn_T[mover], conn_T[target]
-        err = face_error(fm, ft, deflection_rad)
+        along = float((fm[:3, 3] - ft[:3, 3]) @ ft[:3, 2])
+        return face_error(fm, ft, deflection_rad or 0.0), along
+
+    def score(q: FloatArray) -> float:
+        err, _ = errors(q)
+        twist = 0.0 if deflection_rad is None else err.deflection_rad
+        return abs(err.position_mm - gap_mm) + L * (err.axis_rad + twist)
+
+    def accept(q: FloatArray) -> bool:
+        err, along = errors(q)
+        if deflection_rad is None:
+            return err.position_mm <= 0.5 and err.axis_rad <= math.radians(0.5)
         if gap_mm > 0.0:
-            along = float((fm[:3, 3] - ft[:3, 3]) @ ft[:3, 2])
             near = abs(err.position_mm - gap_mm) <= settings.approach_tol_mm
             if not (near and along > 0.0 and err.within(math.inf, settings.approach_angle_rad)):
                 return False
@@ -162,10 +178,30 @@ def _solve_face(
         upper=space.upper,
         accept=accept,
         rng=ctx.rng(),
+        score=score,
         options=settings.ik if gap_mm == 0.0 else replace(settings.ik, spread_rad=0.1),
         budget=ctx.budget,
         stats=ctx.stats,
     )
+
+
+def _axis_start(
+    ctx: PlanContext,
+    state: PlanState,
+    space: MotionSpace,
+    ends: tuple[tuple[int, int], tuple[int, int]],
+) -> FloatArray | None:
+    """The position-and-axis alignment shared by the four deflections (cached per state).
+
+    None when even that cannot be reached: then no deflection can.
+    """
+    key = (id(state), ends)
+    hit = ctx.axis_cache.get(key)
+    if hit is not None and hit[0] is state:
+        return hit[1]
+    outcome = _solve_face(ctx, space, ends, None, 0.0, space.q0)
+    ctx.axis_cache[key] = (state, outcome.q)
+    return outcome.q
 
 
 def realize_transition(
@@ -189,12 +225,15 @@ def realize_transition(
     contact = MotionSpace(model, state.poses, modules, [*touching, mating])
     if contact.dim == 0 or not passes_condition_2(ctx, state, contact, spec):
         return None
+    q_axis = _axis_start(ctx, state, contact, ends)
+    if q_axis is None:
+        return None
     deflection = spec.deflection_quarters * math.pi / 2
-    q_contact = _solve_face(ctx, contact, ends, deflection, 0.0, contact.q0)
+    q_contact = _solve_face(ctx, contact, ends, deflection, 0.0, q_axis).q
     if q_contact is None:
         return None
     gap = ctx.settings.approach_mm
-    q_pre = _solve_face(ctx, contact, ends, deflection, gap, q_contact)
+    q_pre = _solve_face(ctx, contact, ends, deflection, gap, q_contact).q
     if q_pre is None:
         return None
     centres0, _ = model.frames(state.poses)
