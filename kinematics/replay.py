@@ -24,7 +24,9 @@ release_s`` have passed (``timing``). At the end the state must match the goal
 (``goal``, up to renaming modules by default).
 
 Times count from the plan start; between waypoints the samples are spread evenly in
-time. Waypoint times are the moments the listed SLG angles are reached.
+time. Waypoint times are the moments the listed SLG angles are reached. A step's
+report holds its first violation in time, except that a waypoint whose six angles
+form no shape is reported in place of what the motion into it does (it is the cause).
 
 Raises ConfigurationFormatError or StructureError when the plan's start or goal is
 not a configuration at all (naming which); a plan that is merely wrong is reported.
@@ -183,6 +185,7 @@ class _Simulator:
         found = self._waypoint_problems(
             0.0, {m: slg[0, i] for i, m in enumerate(self.state.module_ids)}
         )
+        found = None if found is None else (0, found[1])
         world = world_frames(self.state.topology, slg, geometry=self.geometry)
         self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses))
         geo = self._geometry_checks(times, world.poses, slg, pending=())
@@ -260,8 +263,11 @@ class _Simulator:
         self.trace.append(TraceSegment(index, topo, times, poses))
         geo = self._geometry_checks(times, poses, slg, pending)
         self.state = self.state.with_joint_states(target)
-        # the waypoint's own problems belong to its time, after the samples before it
-        best = earliest([geo, None if found is None else (len(times) - 1, found[1])])
+        # A waypoint that is itself wrong (an angle out of range, six angles that form
+        # no shape) is the cause of whatever the motion into it does: report it.
+        if found is not None and found[0] >= 0:
+            found = (len(times) - 1, found[1])
+        best = found if found is not None and found[0] < 0 else earliest([geo, found])
         return earliest([unknown, best]), len(times)
 
     def _sample(
@@ -290,15 +296,21 @@ class _Simulator:
         return np.linspace(t0, t1, n), poses, slg
 
     def _waypoint_problems(self, t_s: float, listed: Mapping[str, FloatArray]) -> Found | None:
-        """Listed angles out of range, or six angles that form no shape."""
+        """Listed angles out of range, or six angles that form no shape.
+
+        The sample index of the finding is -1 when the angles form no shape: then the
+        waypoint itself is wrong and its finding replaces the motion's into it.
+        """
         lo = self.limits.delta_min_rad - self.limits.tol_rad
         hi = self.limits.delta_max_rad + self.limits.tol_rad
         topo = self.state.topology
         for module, slg in listed.items():
+            _, residual = slg_to_pose(slg, topo.input_connector(module) or "D")
+            shapeless = float(residual) > self.tol.consistency_rad
             k = int(np.argmax(np.maximum(lo - slg, slg - hi)))
             if not lo <= slg[k] <= hi:
                 limit = self.limits.delta_min_rad if slg[k] < lo else self.limits.delta_max_rad
-                return 0, Violation(
+                return -1 if shapeless else 0, Violation(
                     t_s=t_s,
                     constraint="edge_range",
                     module=module,
@@ -308,9 +320,8 @@ class _Simulator:
                     unit="rad",
                     detail="waypoint angle out of the SLG range",
                 )
-            _, residual = slg_to_pose(slg, topo.input_connector(module) or "D")
-            if float(residual) > self.tol.consistency_rad:
-                return 0, Violation(
+            if shapeless:
+                return -1, Violation(
                     t_s=t_s,
                     constraint="consistency",
                     module=module,

@@ -166,7 +166,17 @@ class ConnectionEvents:
         quarters = change.deflection_deg // 90
         if topo.connection_at(a) is not None:  # a released one between a and b: lock again
             return state.set_locked(a, True), problem
-        return state.connect(a, b, deflection_quarters=quarters), problem
+        try:
+            return state.connect(a, b, deflection_quarters=quarters), problem
+        except StructureError as exc:  # e.g. a second connection between two modules
+            return state, Violation(
+                t_s=t_s,
+                constraint="structure",
+                module=a.node,
+                connector=a.connector,
+                other=str(b),
+                detail=f"cannot connect {a} - {b}: " + "; ".join(exc.problems),
+            )
 
     def _release(
         self, state: Configuration, t_s: float, change: ConnectionChange

@@ -7,14 +7,15 @@ start joint states to the arrangement's poses, interpolated in pose space with
 waypoints no more than the motion model's ``max_step_rad`` apart and timed at the
 SLG rate; then C of M_C connects to B of M_R at 180 deg and M_C releases M_P.
 
-The start keeps A of M_P and of M_R at elevation 0 (their loop stays closed) and
-holds the other connectors away from their final places.
+Start and goal are the examples' ``examples/paper_transition/start.json`` and
+``goal.json`` (the arrangement refined so that the loop closes exactly).
 
 Run from the repository root: ``.venv/bin/python tests/data/make_paper_transition_plan.py``.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -22,91 +23,75 @@ from typing import Any
 
 import numpy as np
 
-from kinematics.constants import TABLE_I
-from kinematics.module import interpolate_poses, pose_to_slg
+from kinematics.module import interpolate_poses, pose_to_slg, slg_to_pose
 from kinematics.motion import DEFAULT_MOTION
 from topology.units import rad_to_deg
 
 OUT = Path(__file__).with_name("paper_transition_plan.json")
 
-#: Final poses (phi_A, phi_B, theta_B, phi_C, theta_C), deg, each with input D.
-FINAL = {
-    "M_P": [0.0, 11.6, -175.4, 33.8, 53.0],
-    "M_R": [0.0, 33.8, -53.0, 42.4, 179.3],
-    "M_C": [48.2, -19.3, -40.3, -30.0, 166.9],
-}
-#: Start poses: C of M_C folded up away from M_R, B of M_R lowered.
-START = {
-    "M_P": [0.0, 11.6, -175.4, 30.0, 60.0],
-    "M_R": [0.0, 20.0, -60.0, 42.4, 179.3],
-    "M_C": [40.0, -10.0, -50.0, 5.0, 150.0],
-}
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "paper_transition"
 
 
-def _slg_deg(pose_deg: list[float]) -> list[float]:
-    slg = pose_to_slg(np.radians(pose_deg))
-    return [round(float(x), 9) for x in rad_to_deg(slg)]
+def _load(name: str) -> dict[str, Any]:
+    data: dict[str, Any] = json.loads((EXAMPLE / name).read_text(encoding="utf-8"))
+    return data
 
 
-def configuration(poses: dict[str, list[float]], *, transitioned: bool) -> dict[str, Any]:
-    """The configuration document of the experiment before or after the transition."""
-    two_l = 2 * TABLE_I.L_mm
-    connections: list[dict[str, Any]] = [
-        {"a": {"dock": "dock_P"}, "b": {"module": "M_P", "connector": "D"}, "deflection_deg": 0},
-        {"a": {"dock": "dock_R"}, "b": {"module": "M_R", "connector": "D"}, "deflection_deg": 0},
-        {
-            "a": {"module": "M_P", "connector": "A"},
-            "b": {"module": "M_R", "connector": "A"},
-            "deflection_deg": 0,
-        },
-        {
-            "a": {"module": "M_P", "connector": "C"},
-            "b": {"module": "M_C", "connector": "D"},
-            "deflection_deg": 0,
-            "locked": not transitioned,
-        },
-    ]
-    if transitioned:
-        connections.append(
-            {
-                "a": {"module": "M_C", "connector": "C"},
-                "b": {"module": "M_R", "connector": "B"},
-                "deflection_deg": 180,
-            }
-        )
-    return {
-        "format": "modur-configuration",
-        "version": 1,
-        "name": "paper transition, " + ("goal" if transitioned else "start"),
-        "docks": [
-            {"id": "dock_P", "position_mm": [0.0, 0.0, 0.0]},
-            {"id": "dock_R", "position_mm": [two_l, 0.0, 0.0], "x_axis": [-1.0, 0.0, 0.0]},
-        ],
-        "modules": [{"id": m, "slg_deg": _slg_deg(p)} for m, p in poses.items()],
-        "connections": connections,
-    }
+def _poses(doc: dict[str, Any]) -> dict[str, list[float]]:
+    """Pose parameters (deg) of every module relative to connector D (its input
+    before the transition), from the document's SLG angles."""
+    out = {}
+    for m in doc["modules"]:
+        pose, _ = slg_to_pose(np.radians(m["slg_deg"]), "D")
+        out[m["id"]] = [float(x) for x in rad_to_deg(pose)]
+    return out
 
 
-def waypoints() -> list[dict[str, Any]]:
-    """Pose-space waypoints from START to FINAL, timed at the motion model's SLG rate."""
-    start = {m: np.radians(p) for m, p in START.items()}
-    final = {m: np.radians(p) for m, p in FINAL.items()}
-    motion = DEFAULT_MOTION
-    # enough waypoints that no SLG changes by more than max_step_rad between two
+#: The example start and goal (M_C on M_P; M_C on M_R, released from M_P).
+START_DOC, GOAL_DOC = _load("start.json"), _load("goal.json")
+START, FINAL = _poses(START_DOC), _poses(GOAL_DOC)
+
+
+def _leg(start: dict[str, Any], final: dict[str, Any]) -> dict[str, np.ndarray]:
+    """SLG angles (n, 6) per module along one pose-space leg, n just large enough."""
     n = 2
     while True:
-        path = {m: interpolate_poses(start[m], final[m], n) for m in start}
-        slg = {m: pose_to_slg(path[m]) for m in path}
+        slg = {m: pose_to_slg(interpolate_poses(start[m], final[m], n)) for m in start}
         step = max(float(np.max(np.abs(np.diff(s, axis=0)))) for s in slg.values())
-        if step <= motion.max_step_rad:
-            break
+        if step <= DEFAULT_MOTION.max_step_rad:
+            return slg
         n += 1
+
+
+def _peak_change(slg0: np.ndarray, slg1: np.ndarray, sub: int = 16) -> float:
+    """The SLG change a segment needs, measured at its fastest: between two waypoints
+    the pose moves linearly, the SLG angles do not, so the endpoints understate it."""
+    p0, _ = slg_to_pose(slg0)
+    p1, _ = slg_to_pose(slg1)
+    fine = pose_to_slg(interpolate_poses(p0, p1, sub + 1))
+    return float(np.max(np.abs(np.diff(fine, axis=0)))) * sub
+
+
+def waypoints(
+    *via: dict[str, list[float]], final: dict[str, list[float]] | None = None
+) -> list[dict[str, Any]]:
+    """Pose-space waypoints from START through ``via`` to FINAL (poses in deg, each
+    dict naming every module), timed at the motion model's SLG rate; no SLG changes by
+    more than the motion model's ``max_step_rad`` between two."""
+    legs = [START, *via, FINAL if final is None else final]
+    slg: dict[str, np.ndarray] = {}
+    for a, b in itertools.pairwise(legs):
+        part = _leg(
+            {m: np.radians(p) for m, p in a.items()}, {m: np.radians(p) for m, p in b.items()}
+        )
+        slg = {m: part[m] if m not in slg else np.vstack([slg[m], part[m][1:]]) for m in part}
+    n = len(next(iter(slg.values())))
+    motion = DEFAULT_MOTION
     out = []
     t = 0.0
     for k in range(n):
         if k:
-            change = max(float(np.max(np.abs(slg[m][k] - slg[m][k - 1]))) for m in slg)
-            t += change / motion.slg_rate_rad_s
+            t += max(_peak_change(slg[m][k - 1], slg[m][k]) for m in slg) / motion.slg_rate_rad_s
         out.append(
             {
                 "t_s": round(t, 6),
@@ -116,12 +101,15 @@ def waypoints() -> list[dict[str, Any]]:
     return out
 
 
-def plan() -> dict[str, Any]:
-    """The plan document."""
+def plan(
+    *via: dict[str, list[float]], final: dict[str, list[float]] | None = None
+) -> dict[str, Any]:
+    """The plan document (``via``: poses to pass through; ``final``: other end poses
+    than the goal's; see :func:`waypoints`)."""
     return {
         "version": 1,
-        "start": configuration(START, transitioned=False),
-        "goal": configuration(FINAL, transitioned=True),
+        "start": START_DOC,
+        "goal": GOAL_DOC,
         "steps": [
             {
                 "kind": "transition",
@@ -131,7 +119,7 @@ def plan() -> dict[str, Any]:
                     {"module": "M_R", "connector": "B"},
                 ],
                 "control": "global",
-                "waypoints": waypoints(),
+                "waypoints": waypoints(*via, final=final),
                 "connect": {
                     "modules": ["M_C", "M_R"],
                     "connectors": ["C", "B"],
