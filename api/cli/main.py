@@ -19,9 +19,16 @@ __all__ = ["build_parser", "main"]
 def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
-    from api.cli import cmd_fk, cmd_pose, cmd_topology, cmd_validate
+    from api.cli import (
+        cmd_fk,
+        cmd_pose,
+        cmd_preview,
+        cmd_replay,
+        cmd_topology,
+        cmd_validate,
+    )
 
-    return [cmd_pose, cmd_validate, cmd_fk, cmd_topology]
+    return [cmd_pose, cmd_validate, cmd_fk, cmd_topology, cmd_replay, cmd_preview]
 
 
 def build_parser() -> argparse.ArgumentParser:

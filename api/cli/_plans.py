@@ -1,0 +1,98 @@
+"""Reading plan documents at the command line, and the rich step table."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from pydantic import ValidationError
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from api.cli._common import read_json_text
+from kinematics.replay_report import ReplayReport, Violation
+from topology.errors import InputError
+from topology.plan import ConnectionChange, PlanDocument
+
+__all__ = ["console", "print_report", "read_plan", "step_table"]
+
+
+def console() -> Console:
+    """A console for tables: the terminal's width, or 140 columns into a pipe or file."""
+    return Console(highlight=False, width=None if sys.stdout.isatty() else 140)
+
+
+def print_report(out: Console, plan: PlanDocument, report: ReplayReport, *, title: str) -> None:
+    """The step table, then every violation in full."""
+    out.print(step_table(plan, report, title=title))
+    found: list[tuple[str, Violation | None]] = [("start", report.start.violation)]
+    found += [(f"step {s.index}", s.violation) for s in report.steps]
+    found.append(("goal", report.goal.violation))
+    for label, violation in found:
+        if violation is not None:
+            out.print(Text(f"{label}: {violation.summary()}", style="red"), soft_wrap=True)
+
+
+def read_plan(path: str) -> PlanDocument:
+    """Read and validate a plan file.
+
+    Raises:
+        InputError: the file cannot be read, is not JSON, or does not match the plan
+            schema (every problem with its JSON path).
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the plan ({exc})") from exc
+    data = read_json_text(text, where=path)
+    try:
+        return PlanDocument.model_validate(data)
+    except ValidationError as exc:
+        lines = []
+        for e in exc.errors():
+            where = "$" + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in e["loc"])
+            lines.append(f"{where}: {e['msg']}")
+        raise InputError(f"{path}: not a plan document:\n  " + "\n  ".join(lines)) from exc
+
+
+def _change(change: ConnectionChange | None) -> str:
+    if change is None:
+        return ""
+    (m1, m2), (c1, c2) = change.modules, change.connectors
+    return f"{m1}.{c1}-{m2}.{c2} @{change.deflection_deg}"
+
+
+def step_table(plan: PlanDocument, report: ReplayReport, *, title: str = "") -> Table:
+    """One row per plan step: times, what moves (from the waypoints), connector
+    changes, samples checked and the replay's verdict."""
+    table = Table(title=title or None, show_lines=False)
+    for name, justify in (
+        ("#", "right"),
+        ("kind", "left"),
+        ("t (s)", "right"),
+        ("moves", "left"),
+        ("connect", "left"),
+        ("release", "left"),
+        ("samples", "right"),
+        ("replay", "left"),
+    ):
+        table.add_column(name, justify=justify)  # type: ignore[arg-type]
+    for step, result in zip(plan.steps, report.steps, strict=True):
+        moving = sorted({m for w in step.waypoints for m in w.slg_deg})
+        verdict = (
+            Text("ok", style="green")
+            if result.violation is None
+            else Text(result.violation.constraint, style="red")
+        )
+        table.add_row(
+            str(result.index),
+            step.kind,
+            f"{result.t_start_s:.2f}-{result.t_end_s:.2f}",
+            ", ".join(moving),
+            _change(step.connect),
+            _change(step.release),
+            str(result.samples),
+            verdict,
+        )
+    return table
