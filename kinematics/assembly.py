@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -27,12 +28,24 @@ import numpy.typing as npt
 from kinematics._types import FloatArray, Frames, Poses
 from kinematics.alignment import Alignment, measure_alignment
 from kinematics.constants import CONNECTOR_INDEX, TABLE_I, ModuleGeometry
-from kinematics.module import connector_frames, role_permutation, slg_permutation, slg_to_pose
+from kinematics.module import (
+    connector_frames,
+    pose_to_slg,
+    role_permutation,
+    slg_permutation,
+    slg_to_pose,
+)
 from topology.configuration import Configuration, Topology
 from topology.errors import StructureError
 from topology.parts import Dock, Port
 
-__all__ = ["AssemblyPose", "dock_frame", "forward_kinematics", "mating_transform"]
+__all__ = [
+    "AssemblyPose",
+    "dock_frame",
+    "forward_kinematics",
+    "joint_states_from_poses",
+    "mating_transform",
+]
 
 
 def dock_frame(dock: Dock) -> Frames:
@@ -99,6 +112,11 @@ class AssemblyPose:
         i = topo.index_of(port.node)
         return self.connector_frames[..., i, CONNECTOR_INDEX[port.connector], :, :]
 
+    def alignment(self, a: Port, b: Port) -> Alignment:
+        """How far faces ``a`` and ``b`` (module connectors or docks) are from mating,
+        with the nearest deflection; batch shape (...)."""
+        return measure_alignment(self.port_frame(a), self.port_frame(b))
+
 
 @dataclass(frozen=True)
 class _Plan:
@@ -108,7 +126,9 @@ class _Plan:
     role_perm: npt.NDArray[np.intp]  # (N, 4) role -> physical connector order
     roots: npt.NDArray[np.intp]  # modules on docks
     root_frames: Frames  # (R, 4, 4) F_dock Rz(phi) Tz(L)
-    chain: tuple[tuple[int, int, int], ...]  # (module, parent, index into inner)
+    # per tree level below the docks: (modules, their parents, indices into inner), as
+    # ints for a level of one module (plain indexing is cheaper than fancy indexing)
+    levels: tuple[tuple[Any, Any, Any], ...]
     inner_parent: npt.NDArray[np.intp]  # (M,) parent module of each non-root module
     inner_connector: npt.NDArray[np.intp]  # (M,) parent connector index
     inner_step: Frames  # (M, 4, 4) Rz(phi) Tz(L)
@@ -144,7 +164,7 @@ def _build_plan(topo: Topology, L_mm: float) -> _Plan:
         role_perm=np.array([role_permutation(c) for c in inputs], dtype=np.intp).reshape(-1, 4),
         roots=np.array(roots, dtype=np.intp),
         root_frames=np.array(root_frames).reshape(-1, 4, 4),
-        chain=tuple((m, tree.parent_module[m], k) for k, m in enumerate(inner)),
+        levels=_levels(tree.depth, inner, tree.parent_module),
         inner_parent=np.array([tree.parent_module[m] for m in inner], dtype=np.intp),
         inner_connector=np.array(
             [CONNECTOR_INDEX[_port(tree.parent_port[m]).connector or "D"] for m in inner],
@@ -163,6 +183,23 @@ def _build_plan(topo: Topology, L_mm: float) -> _Plan:
         ).reshape(2, -1, 4, 4),
         expected_quarters=np.array([c.deflection_quarters for c in conns], dtype=np.intp),
     )
+
+
+def _levels(
+    depth: tuple[int, ...], inner: list[int], parent: tuple[int, ...]
+) -> tuple[tuple[Any, Any, Any], ...]:
+    by_depth: dict[int, list[tuple[int, int, int]]] = {}
+    for k, m in enumerate(inner):
+        by_depth.setdefault(depth[m], []).append((m, parent[m], k))
+    levels: list[tuple[Any, Any, Any]] = []
+    for d in sorted(by_depth):
+        rows = by_depth[d]
+        if len(rows) == 1:
+            levels.append(rows[0])
+        else:
+            modules, parents, ks = (np.array(col, dtype=np.intp) for col in zip(*rows, strict=True))
+            levels.append((modules, parents, ks))
+    return tuple(levels)
 
 
 def _port(port: Port | None) -> Port:
@@ -218,8 +255,8 @@ def _chain(plan: _Plan, local: Frames) -> Frames:
     frames[..., plan.roots, :, :] = plan.root_frames
     # the parent's connector frame times Rz(phi) Tz(L), for all children at once
     inner = local[..., plan.inner_parent, plan.inner_connector, :, :] @ plan.inner_step
-    for module, parent, k in plan.chain:
-        frames[..., module, :, :] = frames[..., parent, :, :] @ inner[..., k, :, :]
+    for modules, parents, ks in plan.levels:
+        frames[..., modules, :, :] = frames[..., parents, :, :] @ inner[..., ks, :, :]
     return frames
 
 
@@ -229,3 +266,21 @@ def _closures(plan: _Plan, world: Frames) -> Alignment:
     return measure_alignment(
         ends[..., 0, :, :, :], ends[..., 1, :, :, :], expected_quarters=plan.expected_quarters
     )
+
+
+def joint_states_from_poses(
+    configuration: Configuration, poses_rad: npt.ArrayLike, *, geometry: ModuleGeometry = TABLE_I
+) -> FloatArray:
+    """The (..., N, 6) physical SLG angles of pose parameters (..., N, 5) given, as in
+    :attr:`AssemblyPose.poses_rad`, relative to each module's input connector on the
+    configuration's spanning tree. The inverse of the fit in :func:`forward_kinematics`.
+    """
+    plan = _plan(configuration, geometry.L_mm)
+    poses = np.asarray(poses_rad, dtype=np.float64)
+    n = len(configuration.module_ids)
+    if poses.shape[-2:] != (n, 5):
+        raise StructureError(f"poses must have shape (..., {n}, 5), got {poses.shape}")
+    role_slg = pose_to_slg(poses, "D")
+    physical = np.empty_like(role_slg)
+    physical[..., np.arange(n)[:, None], plan.slg_perm] = role_slg
+    return physical
