@@ -69,7 +69,7 @@ from kinematics.replay_report import (
 from topology.configuration import Configuration
 from topology.convert import configuration_from_document
 from topology.document import document_from_data
-from topology.errors import ConfigurationFormatError, StructureError
+from topology.errors import ConfigurationFormatError, InputError, StructureError
 from topology.plan import PlanDocument, PlanStep, Waypoint
 from topology.units import deg_to_rad
 
@@ -105,6 +105,7 @@ def replay(
     tolerances: ReplayTolerances = DEFAULT_TOLERANCES,
     bodies: BodyModel | None = None,
     up_to_renaming: bool = True,
+    goal_joint_states: tuple[str, ...] = ("*",),
     geometry: ModuleGeometry = TABLE_I,
 ) -> ReplayReport:
     """Replay ``plan`` and report, per step, ok or the first violation.
@@ -118,12 +119,15 @@ def replay(
         bodies: the collision body model (default: contact and base tolerances from
             ``tolerances``).
         up_to_renaming: compare the final state with the goal up to renaming modules.
+        goal_joint_states: goal module ids whose joint states the final state must
+            have; ``("*",)`` all (the default), ``()`` none (the topology alone).
 
     Returns:
         A :class:`ReplayReport`; ``report.ok`` is True when nothing is wrong.
 
     Raises:
         ValueError: ``max_step_rad`` not positive.
+        InputError: ``goal_joint_states`` names modules the goal does not have.
         ConfigurationFormatError, StructureError: see :func:`load_configuration`.
     """
     if not (math.isfinite(max_step_rad) and max_step_rad > 0):
@@ -142,10 +146,18 @@ def replay(
         geometry=geometry,
     )
     goal = load_configuration(plan.goal, where="goal")
+    unknown = sorted(set(goal_joint_states) - {"*"} - set(goal.module_ids))
+    if unknown:
+        raise InputError(f"goal_joint_states: the goal has no modules {unknown}")
     start = CheckResult(sim.check_start())
     steps = [sim.run_step(i, step) for i, step in enumerate(plan.steps)]
     reached = goal_violation(
-        sim.state, goal, t_s=sim.t_free, tol_rad=tolerances.goal_rad, up_to_renaming=up_to_renaming
+        sim.state,
+        goal,
+        t_s=sim.t_free,
+        tol_rad=tolerances.goal_rad,
+        up_to_renaming=up_to_renaming,
+        joint_states=tuple(goal_joint_states),
     )
     if reached is not None and steps and steps[-1].ok:
         last = steps[-1]

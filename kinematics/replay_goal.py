@@ -1,7 +1,9 @@
 """Does the state a plan ends in match its goal?
 
 Compared: the modules, the docks, the locked connections (ends, connectors and
-deflections) and every module's joint state (within a tolerance). Released
+deflections) and the joint states (within a tolerance) of the goal modules asked for:
+all by default (``("*",)``), some by goal module id, or none (``()``: the topology
+alone, as a planner asked only for the topology delivers). Released
 connections are left out: they carry no load and do not define the spanning tree,
 and whether their faces still touch follows from the rest. By default modules are
 interchangeable: the structure must have the goal's canonical key
@@ -37,8 +39,13 @@ def goal_violation(
     t_s: float,
     tol_rad: float,
     up_to_renaming: bool = True,
+    joint_states: tuple[str, ...] = ("*",),
 ) -> Violation | None:
-    """The reason ``final`` is not ``goal``, or None when it is."""
+    """The reason ``final`` is not ``goal``, or None when it is.
+
+    ``joint_states``: goal module ids whose joint states must match, ``("*",)`` all.
+    """
+    wanted = set(goal.module_ids) if "*" in joint_states else set(joint_states)
     a, b = locked_topology(final.topology), locked_topology(goal.topology)
 
     def fail(detail: str, **kw: Any) -> Violation:
@@ -51,7 +58,7 @@ def goal_violation(
     if up_to_renaming:
         if canonical_key(a) != canonical_key(b):
             return fail("the locked connections differ from the goal's " + _diff(a, b))
-        mapping = _joint_mapping(final, goal, a, b, tol_rad)
+        mapping = _joint_mapping(final, goal, a, b, tol_rad, wanted)
         if mapping is not None:
             return None
         mapping = module_mapping(a, b) or {}
@@ -61,6 +68,7 @@ def goal_violation(
         if a != b:
             return fail("the locked connections differ from the goal's " + _diff(a, b))
         mapping = {m: m for m in a.module_ids}
+    mapping = {mine: theirs for mine, theirs in mapping.items() if theirs in wanted}
     return _joint_difference(final, goal, mapping, tol_rad, fail)
 
 
@@ -76,18 +84,23 @@ def _diff(a: Topology, b: Topology) -> str:
 
 
 def _joint_mapping(
-    final: Configuration, goal: Configuration, a: Topology, b: Topology, tol_rad: float
+    final: Configuration,
+    goal: Configuration,
+    a: Topology,
+    b: Topology,
+    tol_rad: float,
+    wanted: set[str],
 ) -> dict[str, str] | None:
     ga, gb = topology_graph(a), topology_graph(b)
     for graph, cfg in ((ga, final), (gb, goal)):
         for _, data in graph.nodes(data=True):
-            if "module" in data:
+            if "module" in data and (cfg is final or data["module"] in wanted):
                 data["slg"] = cfg.slg_of(data["module"])
 
     def node_match(x: dict[str, Any], y: dict[str, Any]) -> bool:
         if x["colour"] != y["colour"]:
             return False
-        if "slg" not in x:
+        if "slg" not in x or "slg" not in y:
             return True
         return bool(np.max(np.abs(x["slg"] - y["slg"])) <= tol_rad)
 

@@ -95,3 +95,29 @@ def test_preview_writes_html_and_png_frames(tmp_path: Path) -> None:
     assert len(pngs) == 3
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
     assert len({p.read_bytes() for p in pngs}) == 3  # the frames differ
+
+
+def test_goal_joints_flag_chooses_what_must_match(tmp_path: Path) -> None:
+    plan = golden()
+    plan["goal"]["modules"][2]["slg_deg"][0] += 3.0
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(plan))
+    assert run(["replay", str(path)]).returncode == 1
+    assert run(["replay", str(path), "--goal-joints", "none"]).returncode == 0
+    assert run(["replay", str(path), "--goal-joints", "M_P,M_R"]).returncode == 0
+    assert run(["replay", str(path), "--goal-joints", "M_C"]).returncode == 1
+    unknown = run(["replay", str(path), "--goal-joints", "M_Z"])
+    assert unknown.returncode == 2 and "M_Z" in unknown.stderr
+
+
+def test_demo_plans_replays_and_previews(tmp_path: Path) -> None:
+    out = run(["demo", "--out", str(tmp_path)])
+    assert out.returncode == 0, out.stdout + out.stderr
+    plan, html = tmp_path / "plan.json", tmp_path / "preview.html"
+    assert str(html.resolve()) in out.stdout and "valid" in out.stdout
+    assert html.read_text().count("<canvas") == 1
+    # the written plan replays valid on its own, and reaches the example goal
+    again = run(["replay", str(plan), "--json"])
+    assert again.returncode == 0, again.stdout
+    steps = json.loads(plan.read_text())["steps"]
+    assert any(s["kind"] == "transition" for s in steps)

@@ -54,7 +54,25 @@ def add_replay_flags(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="compare the final state with the goal by module id, not up to renaming",
     )
+    parser.add_argument(
+        "--goal-joints",
+        metavar="all|none|ID,...",
+        default="all",
+        help="goal modules whose joint states the plan must reach: all (default), none "
+        "(the topology alone), or a comma-separated list of goal module ids",
+    )
     add_limit_flags(parser)
+
+
+def _goal_joints(value: str) -> tuple[str, ...]:
+    if value == "all":
+        return ("*",)
+    if value == "none":
+        return ()
+    ids = tuple(x.strip() for x in value.split(",") if x.strip())
+    if not ids:
+        raise InputError(f"--goal-joints {value!r}: expected all, none or module ids")
+    return ids
 
 
 def replay_from_args(plan: PlanDocument, args: argparse.Namespace) -> ReplayReport:
@@ -69,6 +87,7 @@ def replay_from_args(plan: PlanDocument, args: argparse.Namespace) -> ReplayRepo
         limits=limits_from_args(args),
         max_step_rad=deg_to_rad(args.max_step),
         up_to_renaming=not args.exact_names,
+        goal_joint_states=_goal_joints(args.goal_joints),
     )
 
 

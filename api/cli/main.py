@@ -20,6 +20,7 @@ def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
     from api.cli import (
+        cmd_demo,
         cmd_fk,
         cmd_pose,
         cmd_preview,
@@ -28,7 +29,7 @@ def _command_modules() -> list[ModuleType]:
         cmd_validate,
     )
 
-    return [cmd_pose, cmd_validate, cmd_fk, cmd_topology, cmd_replay, cmd_preview]
+    return [cmd_pose, cmd_validate, cmd_fk, cmd_topology, cmd_replay, cmd_preview, cmd_demo]
 
 
 def build_parser() -> argparse.ArgumentParser:
