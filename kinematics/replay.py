@@ -41,11 +41,11 @@ from typing import Any, Final
 import numpy as np
 
 from kinematics._types import FloatArray
+from kinematics.collision_body import DEFAULT_BODY, BodyModel
 from kinematics.constants import SLG_NAMES, TABLE_I, ModuleGeometry
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
 from kinematics.module import pose_to_slg, slg_to_pose
 from kinematics.motion import DEFAULT_MOTION, MotionModel
-from kinematics.replay_bodies import BodyModel
 from kinematics.replay_checks import (
     Found,
     check_closure,
@@ -103,7 +103,7 @@ def replay(
     limits: ConstraintLimits = DEFAULT_LIMITS,
     max_step_rad: float = DEFAULT_MAX_STEP_RAD,
     tolerances: ReplayTolerances = DEFAULT_TOLERANCES,
-    bodies: BodyModel | None = None,
+    body: BodyModel = DEFAULT_BODY,
     up_to_renaming: bool = True,
     goal_joint_states: tuple[str, ...] = ("*",),
     geometry: ModuleGeometry = TABLE_I,
@@ -116,8 +116,7 @@ def replay(
         limits: the module constraints.
         max_step_rad: largest SLG change between two samples (> 0).
         tolerances: closure, alignment, rate slack, goal tolerances.
-        bodies: the collision body model (default: contact and base tolerances from
-            ``tolerances``).
+        body: the collision body model (:mod:`kinematics.collision`).
         up_to_renaming: compare the final state with the goal up to renaming modules.
         goal_joint_states: goal module ids whose joint states the final state must
             have; ``("*",)`` all (the default), ``()`` none (the topology alone).
@@ -132,17 +131,13 @@ def replay(
     """
     if not (math.isfinite(max_step_rad) and max_step_rad > 0):
         raise ValueError(f"max_step_rad must be > 0, got {max_step_rad}")
-    if bodies is None:
-        bodies = BodyModel(
-            contact_mm=tolerances.contact_mm, base_tol_mm=tolerances.base_mm, geometry=geometry
-        )
     sim = _Simulator(
         load_configuration(plan.start, where="start"),
         motion=motion,
         limits=limits,
         max_step_rad=max_step_rad,
         tolerances=tolerances,
-        bodies=bodies,
+        body=body,
         geometry=geometry,
     )
     goal = load_configuration(plan.goal, where="goal")
@@ -180,12 +175,12 @@ class _Simulator:
         limits: ConstraintLimits,
         max_step_rad: float,
         tolerances: ReplayTolerances,
-        bodies: BodyModel,
+        body: BodyModel,
         geometry: ModuleGeometry,
     ) -> None:
         self.state = start
         self.motion, self.limits, self.max_step = motion, limits, max_step_rad
-        self.tol, self.bodies, self.geometry = tolerances, bodies, geometry
+        self.tol, self.body, self.geometry = tolerances, body, geometry
         self.t_last = 0.0
         self.t_free = 0.0
         self.trace: list[TraceSegment] = []
@@ -354,7 +349,7 @@ class _Simulator:
                 check_constraints(topo, times, poses, self.limits),
                 check_rates(topo, times, slg, self.motion, self.tol),
                 check_closure(topo, times, world, self.tol),
-                check_collisions(topo, times, world, self.bodies, pending),
+                check_collisions(topo, times, poses, self.body, pending),
             ]
         )
 

@@ -11,16 +11,19 @@ from collections.abc import Sequence
 import numpy as np
 
 from kinematics._types import FloatArray
-from kinematics.constants import CONNECTOR_INDEX, CONNECTORS, SLG_NAMES
+from kinematics.assembly import forward_kinematics
+from kinematics.collision import collision_free, find_collisions
+from kinematics.collision_body import BodyModel
+from kinematics.constants import SLG_NAMES
 from kinematics.constraints import CONSTRAINT_NAMES, ConstraintLimits, violation_mask
 from kinematics.module import physical_vectors
 from kinematics.motion import MotionModel
-from kinematics.replay_bodies import BodyModel, body_points, first_base_contact, first_contact
 from kinematics.replay_geometry import WorldFrames, face_error, port_frames
 from kinematics.replay_measures import PRIORITY, measure_constraint
 from kinematics.replay_report import ReplayTolerances, Violation
-from topology.configuration import Topology
-from topology.parts import Port
+from topology.configuration import Configuration, Topology
+from topology.errors import StructureError
+from topology.parts import Connection, Port
 
 __all__ = [
     "Found",
@@ -29,7 +32,6 @@ __all__ = [
     "check_constraints",
     "check_rates",
     "earliest",
-    "mated_pairs",
 ]
 
 Found = tuple[int, Violation]
@@ -169,72 +171,64 @@ def _port_violation(
     )
 
 
-def mated_pairs(
-    topology: Topology, extra: Sequence[tuple[Port, Port]] = ()
-) -> list[tuple[int, int, int, int]]:
-    """(module i, connector, module j, connector) of every module-module face pair."""
-    out = []
-    pairs = [(c.a, c.b) for c in topology.connections] + list(extra)
-    for a, b in pairs:
-        if a.connector is None or b.connector is None:
-            continue
-        out.append(
-            (
-                topology.index_of(a.node),
-                CONNECTOR_INDEX[a.connector],
-                topology.index_of(b.node),
-                CONNECTOR_INDEX[b.connector],
-            )
-        )
-    return out
+def _with_pending(topology: Topology, pending: Sequence[tuple[Port, Port]]) -> Topology:
+    """The topology with the faces about to be mated added as released connections, so
+    that the collision model exempts them from each other while they meet."""
+    extra = [
+        Connection(a, b, 0, locked=False)
+        for a, b in pending
+        if topology.connection_at(a) is None and topology.connection_at(b) is None
+    ]
+    if not extra:
+        return topology
+    try:
+        return Topology(topology.module_ids, topology.docks, (*topology.connections, *extra))
+    except StructureError:  # e.g. the two modules are connected already: no exemption
+        return topology
 
 
 def check_collisions(
     topology: Topology,
     times_s: FloatArray,
-    world: WorldFrames,
-    bodies: BodyModel,
+    poses: FloatArray,
+    body: BodyModel,
     pending: Sequence[tuple[Port, Port]] = (),
 ) -> Found | None:
-    """Module-module collisions and bodies below the base plane."""
-    centres = world.module_T[..., :3, 3]
-    points, owners = body_points(centres, world.connector_T, bodies)
-    found: list[Found | None] = []
-    hit = first_contact(points, owners, centres, mated_pairs(topology, pending), bodies)
-    if hit is not None:
-        found.append(
-            (
-                hit.sample,
-                Violation(
-                    t_s=float(times_s[hit.sample]),
-                    constraint="collision",
-                    module=topology.module_ids[hit.module],
-                    connector=CONNECTORS[hit.connector] if hit.connector >= 0 else None,
-                    other=topology.module_ids[hit.other],
-                    measured=hit.distance_mm,
-                    limit=bodies.contact_mm,
-                    unit="mm",
-                    detail="bodies nearer than the contact distance"
-                    + ("" if hit.connector >= 0 else " (an SLG band)"),
-                ),
-            )
-        )
-    low = first_base_contact(points, owners, bodies)
-    if low is not None:
-        found.append(
-            (
-                low.sample,
-                Violation(
-                    t_s=float(times_s[low.sample]),
-                    constraint="base",
-                    module=topology.module_ids[low.module],
-                    connector=CONNECTORS[low.connector] if low.connector >= 0 else None,
-                    other="base",
-                    measured=low.distance_mm,
-                    limit=-bodies.base_tol_mm,
-                    unit="mm",
-                    detail="body below the base plane (z of its lowest point)",
-                ),
-            )
-        )
-    return earliest(found)
+    """Module-module collisions and bodies below the base plane, with the body model of
+    :mod:`kinematics.collision` (connector pucks and SLG band capsules).
+
+    Skipped while a module hangs from no dock (that is reported as ``unlinked``).
+    """
+    if topology.unlinked_modules:
+        return None
+    cfg = Configuration(_with_pending(topology, pending), np.zeros((len(topology.module_ids), 6)))
+    free = collision_free(forward_kinematics(cfg, poses_rad=poses), body=body)
+    bad = np.flatnonzero(~free)
+    if bad.size == 0:
+        return None
+    s = int(bad[0])
+    contact = find_collisions(forward_kinematics(cfg, poses_rad=poses[s : s + 1]), body=body)[0]
+    connector, slg = _element(contact.element_a)
+    base = contact.module_b is None
+    other = "base" if base else f"{contact.module_b} ({contact.element_b})"
+    return s, Violation(
+        t_s=float(times_s[s]),
+        constraint="base" if base else "collision",
+        module=contact.module_a,
+        connector=connector,
+        slg=slg,
+        other=other,
+        measured=contact.depth_mm,
+        limit=body.tolerance_mm,
+        unit="mm",
+        detail=str(contact) + "; measured: the depth of the overlap",
+    )
+
+
+def _element(name: str) -> tuple[str | None, str | None]:
+    """("connector B" | "SLG_BC") -> (connector, slg)."""
+    if name.startswith("connector "):
+        return name.split()[-1], None
+    if name.startswith("SLG_"):
+        return None, name[4:]
+    return None, None

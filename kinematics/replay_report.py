@@ -23,7 +23,6 @@ from typing import Any, Final
 import numpy as np
 
 from kinematics._types import FloatArray
-from kinematics.constants import TABLE_I
 from topology.configuration import Topology
 from topology.units import rad_to_deg
 
@@ -60,10 +59,6 @@ class ReplayTolerances:
     """Largest difference of an SLG angle between the final state and the goal."""
     time_s: float = 1e-6
     """Slack on times (the wait for connect and release)."""
-    contact_mm: float = TABLE_I.w_mm
-    """Two bodies nearer than this collide (see :mod:`kinematics.replay_bodies`)."""
-    base_mm: float = 0.5
-    """How far below the base plane a body point may be (rounding)."""
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
