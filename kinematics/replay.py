@@ -24,7 +24,9 @@ release_s`` have passed (``timing``). At the end the state must match the goal
 (``goal``, up to renaming modules by default).
 
 Times count from the plan start; between waypoints the samples are spread evenly in
-time. Waypoint times are the moments the listed SLG angles are reached.
+time. Waypoint times are the moments the listed SLG angles are reached. A step's
+report holds its first violation in time, except that a waypoint whose six angles
+form no shape is reported in place of what the motion into it does (it is the cause).
 
 Raises ConfigurationFormatError or StructureError when the plan's start or goal is
 not a configuration at all (naming which); a plan that is merely wrong is reported.
@@ -39,11 +41,11 @@ from typing import Any, Final
 import numpy as np
 
 from kinematics._types import FloatArray
+from kinematics.collision_body import DEFAULT_BODY, BodyModel
 from kinematics.constants import SLG_NAMES, TABLE_I, ModuleGeometry
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
 from kinematics.module import pose_to_slg, slg_to_pose
 from kinematics.motion import DEFAULT_MOTION, MotionModel
-from kinematics.replay_bodies import BodyModel
 from kinematics.replay_checks import (
     Found,
     check_closure,
@@ -67,7 +69,7 @@ from kinematics.replay_report import (
 from topology.configuration import Configuration
 from topology.convert import configuration_from_document
 from topology.document import document_from_data
-from topology.errors import ConfigurationFormatError, StructureError
+from topology.errors import ConfigurationFormatError, InputError, StructureError
 from topology.plan import PlanDocument, PlanStep, Waypoint
 from topology.units import deg_to_rad
 
@@ -101,8 +103,9 @@ def replay(
     limits: ConstraintLimits = DEFAULT_LIMITS,
     max_step_rad: float = DEFAULT_MAX_STEP_RAD,
     tolerances: ReplayTolerances = DEFAULT_TOLERANCES,
-    bodies: BodyModel | None = None,
+    body: BodyModel = DEFAULT_BODY,
     up_to_renaming: bool = True,
+    goal_joint_states: tuple[str, ...] = ("*",),
     geometry: ModuleGeometry = TABLE_I,
 ) -> ReplayReport:
     """Replay ``plan`` and report, per step, ok or the first violation.
@@ -113,37 +116,43 @@ def replay(
         limits: the module constraints.
         max_step_rad: largest SLG change between two samples (> 0).
         tolerances: closure, alignment, rate slack, goal tolerances.
-        bodies: the collision body model (default: contact and base tolerances from
-            ``tolerances``).
+        body: the collision body model (:mod:`kinematics.collision`).
         up_to_renaming: compare the final state with the goal up to renaming modules.
+        goal_joint_states: goal module ids whose joint states the final state must
+            have; ``("*",)`` all (the default), ``()`` none (the topology alone).
 
     Returns:
         A :class:`ReplayReport`; ``report.ok`` is True when nothing is wrong.
 
     Raises:
         ValueError: ``max_step_rad`` not positive.
+        InputError: ``goal_joint_states`` names modules the goal does not have.
         ConfigurationFormatError, StructureError: see :func:`load_configuration`.
     """
     if not (math.isfinite(max_step_rad) and max_step_rad > 0):
         raise ValueError(f"max_step_rad must be > 0, got {max_step_rad}")
-    if bodies is None:
-        bodies = BodyModel(
-            contact_mm=tolerances.contact_mm, base_tol_mm=tolerances.base_mm, geometry=geometry
-        )
     sim = _Simulator(
         load_configuration(plan.start, where="start"),
         motion=motion,
         limits=limits,
         max_step_rad=max_step_rad,
         tolerances=tolerances,
-        bodies=bodies,
+        body=body,
         geometry=geometry,
     )
     goal = load_configuration(plan.goal, where="goal")
+    unknown = sorted(set(goal_joint_states) - {"*"} - set(goal.module_ids))
+    if unknown:
+        raise InputError(f"goal_joint_states: the goal has no modules {unknown}")
     start = CheckResult(sim.check_start())
     steps = [sim.run_step(i, step) for i, step in enumerate(plan.steps)]
     reached = goal_violation(
-        sim.state, goal, t_s=sim.t_free, tol_rad=tolerances.goal_rad, up_to_renaming=up_to_renaming
+        sim.state,
+        goal,
+        t_s=sim.t_free,
+        tol_rad=tolerances.goal_rad,
+        up_to_renaming=up_to_renaming,
+        joint_states=tuple(goal_joint_states),
     )
     if reached is not None and steps and steps[-1].ok:
         last = steps[-1]
@@ -166,12 +175,12 @@ class _Simulator:
         limits: ConstraintLimits,
         max_step_rad: float,
         tolerances: ReplayTolerances,
-        bodies: BodyModel,
+        body: BodyModel,
         geometry: ModuleGeometry,
     ) -> None:
         self.state = start
         self.motion, self.limits, self.max_step = motion, limits, max_step_rad
-        self.tol, self.bodies, self.geometry = tolerances, bodies, geometry
+        self.tol, self.body, self.geometry = tolerances, body, geometry
         self.t_last = 0.0
         self.t_free = 0.0
         self.trace: list[TraceSegment] = []
@@ -183,6 +192,7 @@ class _Simulator:
         found = self._waypoint_problems(
             0.0, {m: slg[0, i] for i, m in enumerate(self.state.module_ids)}
         )
+        found = None if found is None else (0, found[1])
         world = world_frames(self.state.topology, slg, geometry=self.geometry)
         self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses))
         geo = self._geometry_checks(times, world.poses, slg, pending=())
@@ -260,8 +270,11 @@ class _Simulator:
         self.trace.append(TraceSegment(index, topo, times, poses))
         geo = self._geometry_checks(times, poses, slg, pending)
         self.state = self.state.with_joint_states(target)
-        # the waypoint's own problems belong to its time, after the samples before it
-        best = earliest([geo, None if found is None else (len(times) - 1, found[1])])
+        # A waypoint that is itself wrong (an angle out of range, six angles that form
+        # no shape) is the cause of whatever the motion into it does: report it.
+        if found is not None and found[0] >= 0:
+            found = (len(times) - 1, found[1])
+        best = found if found is not None and found[0] < 0 else earliest([geo, found])
         return earliest([unknown, best]), len(times)
 
     def _sample(
@@ -290,15 +303,21 @@ class _Simulator:
         return np.linspace(t0, t1, n), poses, slg
 
     def _waypoint_problems(self, t_s: float, listed: Mapping[str, FloatArray]) -> Found | None:
-        """Listed angles out of range, or six angles that form no shape."""
+        """Listed angles out of range, or six angles that form no shape.
+
+        The sample index of the finding is -1 when the angles form no shape: then the
+        waypoint itself is wrong and its finding replaces the motion's into it.
+        """
         lo = self.limits.delta_min_rad - self.limits.tol_rad
         hi = self.limits.delta_max_rad + self.limits.tol_rad
         topo = self.state.topology
         for module, slg in listed.items():
+            _, residual = slg_to_pose(slg, topo.input_connector(module) or "D")
+            shapeless = float(residual) > self.tol.consistency_rad
             k = int(np.argmax(np.maximum(lo - slg, slg - hi)))
             if not lo <= slg[k] <= hi:
                 limit = self.limits.delta_min_rad if slg[k] < lo else self.limits.delta_max_rad
-                return 0, Violation(
+                return -1 if shapeless else 0, Violation(
                     t_s=t_s,
                     constraint="edge_range",
                     module=module,
@@ -308,9 +327,8 @@ class _Simulator:
                     unit="rad",
                     detail="waypoint angle out of the SLG range",
                 )
-            _, residual = slg_to_pose(slg, topo.input_connector(module) or "D")
-            if float(residual) > self.tol.consistency_rad:
-                return 0, Violation(
+            if shapeless:
+                return -1, Violation(
                     t_s=t_s,
                     constraint="consistency",
                     module=module,
@@ -331,7 +349,7 @@ class _Simulator:
                 check_constraints(topo, times, poses, self.limits),
                 check_rates(topo, times, slg, self.motion, self.tol),
                 check_closure(topo, times, world, self.tol),
-                check_collisions(topo, times, world, self.bodies, pending),
+                check_collisions(topo, times, poses, self.body, pending),
             ]
         )
 

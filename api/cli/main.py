@@ -20,11 +20,14 @@ def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
     from api.cli import (
+        cmd_demo,
         cmd_execute,
         cmd_experiment,
         cmd_fk,
         cmd_hw,
         cmd_pose,
+        cmd_preview,
+        cmd_replay,
         cmd_serve,
         cmd_topology,
         cmd_validate,
@@ -35,6 +38,9 @@ def _command_modules() -> list[ModuleType]:
         cmd_validate,
         cmd_fk,
         cmd_topology,
+        cmd_replay,
+        cmd_preview,
+        cmd_demo,
         cmd_hw,
         cmd_execute,
         cmd_experiment,
