@@ -38,8 +38,12 @@ def open_link(
     expect_id: str | None = None,
     clock: Clock | None = None,
     settings: LinkSettings = DEFAULT_LINK_SETTINGS,
+    keepalive: bool = True,
 ) -> Link:
-    """Open ``port`` and start a session; the transport is closed again on failure."""
+    """Open ``port``, start a session and (by default) its keep-alive thread.
+
+    The transport is closed again on failure.
+    """
     transport = SerialTransport(port)
     link = Link(transport, clock=clock or RealClock(), settings=settings, expect_id=expect_id)
     try:
@@ -47,13 +51,15 @@ def open_link(
     except BaseException:
         transport.close()
         raise
+    if keepalive:
+        link.start_keepalive()
     return link
 
 
 def identify(port: str, *, settings: LinkSettings = DEFAULT_LINK_SETTINGS) -> Hello | None:
     """The HELLO/INFO of the device on ``port``, or None if nothing answers."""
     try:
-        link = open_link(port, settings=settings)
+        link = open_link(port, settings=settings, keepalive=False)
     except BridgeError:
         return None
     try:

@@ -4,7 +4,7 @@ Sans-I/O: these functions turn bytes into frames and frames into bytes; no port 
 touched. The layout is specified in ``docs/protocol.md``::
 
     wire   = COBS(body) 0x00
-    body   = version:u8  seq:u8  type:u8  payload:0..59 bytes  crc:u16 (MSB first)
+    body   = version:u8  seq:u8  type:u8  payload:0..59 bytes  crc:u16 (LSB first)
     crc    = CRC-16/CCITT-FALSE over version, seq, type and payload
 
 Example::
@@ -131,9 +131,9 @@ class Frame:
 
 
 def encode_body(frame: Frame) -> bytes:
-    """The decoded body: header, payload and CRC (MSB first)."""
+    """The decoded body: header, payload and CRC (LSB first, docs/protocol.md)."""
     head = bytes((frame.version, frame.seq, frame.type)) + frame.payload
-    return head + crc16_ccitt_false(head).to_bytes(2, "big")
+    return head + crc16_ccitt_false(head).to_bytes(2, "little")
 
 
 def encode_frame(frame: Frame) -> bytes:
@@ -154,7 +154,7 @@ def decode_body(body: bytes) -> Frame:
         raise ProtocolError(
             f"frame body of {len(body)} bytes, expected {MIN_BODY_SIZE}..{MAX_BODY_SIZE}"
         )
-    got = int.from_bytes(body[-2:], "big")
+    got = int.from_bytes(body[-2:], "little")
     want = crc16_ccitt_false(body[:-2])
     if got != want:
         raise ProtocolError(f"CRC mismatch: frame says 0x{got:04X}, body gives 0x{want:04X}")

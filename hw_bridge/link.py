@@ -13,7 +13,14 @@ import threading
 from collections import deque
 from dataclasses import dataclass, field
 
-from topology.errors import DeviceFault, DeviceRebooted, LinkError, ProtocolError, VersionMismatch
+from topology.errors import (
+    BridgeError,
+    DeviceFault,
+    DeviceRebooted,
+    LinkError,
+    ProtocolError,
+    VersionMismatch,
+)
 
 from .codes import Fault, MsgType, NackReason
 from .framing import PROTOCOL_VERSION, Frame, FrameDecoder, encode_frame
@@ -88,6 +95,8 @@ class Link:
         self._lock = threading.RLock()
         self._last_tx = self.clock.now()
         self._in_session = False
+        self._keepalive: threading.Thread | None = None
+        self._keepalive_stop = threading.Event()
 
     @property
     def module_id(self) -> str:
@@ -133,6 +142,11 @@ class Link:
         return None
 
     def close(self) -> None:
+        if self._keepalive is not None:
+            self._keepalive_stop.set()
+            if self._keepalive is not threading.current_thread():
+                self._keepalive.join(timeout=1.0)
+            self._keepalive = None
         self.transport.close()
 
     # --------------------------------------------------------- commands
@@ -205,12 +219,45 @@ class Link:
             self.transport.write(wire)
 
     def keepalive(self) -> None:
-        """Ping when nothing was sent for ``keepalive_s`` (feeds the dead-man)."""
-        with self._lock:
-            if self._pending is None and self.clock.now() - self._last_tx >= (
-                self.settings.keepalive_s
-            ):
+        """Feed the dead-man when nothing was sent for ``keepalive_s``.
+
+        Idle: a PING. A command sent but not yet collected (the owner is busy with
+        another module): its identical frame again, which the device answers from
+        its stored reply without running it twice. Does nothing while another
+        thread holds the link.
+        """
+        if not self._lock.acquire(blocking=False):
+            return
+        try:
+            if not self._in_session or self.since_last_tx() < self.settings.keepalive_s:
+                return
+            if self._pending is None:
                 self.request(Ping())
+            else:
+                self._write(self._pending.wire)
+        finally:
+            self._lock.release()
+
+    def start_keepalive(self, period_s: float = 0.02) -> None:
+        """Keep the dead-man fed from a background thread (real time only).
+
+        A control loop waiting on one module's retransmissions must not starve the
+        others. A motor still runs no longer than its last DRIVE's duration.
+        """
+        if self._keepalive is not None:
+            return
+        stop = threading.Event()
+
+        def loop() -> None:
+            while not stop.wait(period_s):
+                try:
+                    self.keepalive()
+                except (BridgeError, OSError):
+                    return  # the owner sees the failure on its next command
+
+        self._keepalive_stop = stop
+        self._keepalive = threading.Thread(target=loop, name=f"keepalive-{self.name}", daemon=True)
+        self._keepalive.start()
 
     def since_last_tx(self) -> float:
         return self.clock.now() - self._last_tx

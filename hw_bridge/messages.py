@@ -1,7 +1,7 @@
 """Messages of the MODUR bridge protocol version 1: types, codes and payload layouts.
 
 Sans-I/O like :mod:`hw_bridge.framing`. Multi-byte fields are little-endian (the
-AVR's order); only the frame CRC is sent MSB first. ``docs/protocol.md`` is the
+AVR's order), the frame CRC included. ``docs/protocol.md`` is the
 specification; this module is its reference implementation.
 """
 

@@ -152,7 +152,7 @@ def _frame_vector(name: str, seq: int, message: Message) -> dict[str, Any]:
 
 def _raw_wire(version: int, seq: int, type_: int, payload: bytes) -> str:
     head = bytes((version, seq, type_)) + payload
-    body = head + crc16_ccitt_false(head).to_bytes(2, "big")
+    body = head + crc16_ccitt_false(head).to_bytes(2, "little")
     return (cobs_encode(body) + b"\x00").hex()
 
 
@@ -160,7 +160,7 @@ def _invalid_frames() -> list[dict[str, Any]]:
     good = bytearray(encode_body(Frame(seq=1, type=0x02)))
     bad_crc = bytes(good[:-1]) + bytes([good[-1] ^ 0x01])
     long_body = bytes([1, 1, 0x02]) + bytes(range(1, 61))
-    long_body += crc16_ccitt_false(long_body).to_bytes(2, "big")
+    long_body += crc16_ccitt_false(long_body).to_bytes(2, "little")
     return [
         {
             "name": "crc_flipped",
@@ -246,7 +246,7 @@ def build_vectors() -> dict[str, Any]:
         "format": "modur-protocol-vectors",
         "protocol_version": 1,
         "notes": "Hex strings, lowercase. wire_hex includes the 0x00 delimiter; body_hex is"
-        " the decoded body (header, payload, CRC MSB first). See docs/protocol.md.",
+        " the decoded body (header, payload, CRC LSB first). See docs/protocol.md.",
         "crc": [
             {"data_hex": b"123456789".hex(), "crc": crc16_ccitt_false(b"123456789")},
             {"data_hex": "", "crc": crc16_ccitt_false(b"")},

@@ -1,0 +1,92 @@
+"""The command-line shapes the acceptance checks rely on: hw sim, execute, experiment."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from api.cli.main import main
+from hw_bridge.discovery import open_link
+from hw_bridge.messages import Ping
+
+from .bridge_helpers import FAST
+from .bridge_plans import rotation_plan
+
+MODUR = [sys.executable, "-m", "api.cli.main"]
+
+
+def test_hw_sim_prints_its_ports_first_and_stops_on_sigterm() -> None:
+    proc = subprocess.Popen(
+        [*MODUR, "hw", "sim", "--modules", "m1,m2,m3", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        first = json.loads(proc.stdout.readline())
+        assert sorted(first["ports"]) == ["m1", "m2", "m3"]
+        link = open_link(first["ports"]["m2"], expect_id="m2", settings=FAST)
+        assert link.request(Ping())
+        link.close()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+        assert not os.path.exists(first["ports"]["m1"])  # the ptys went with it
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_execute_on_simulated_modules_prints_the_result(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps(rotation_plan(("m1",))))
+    journal = tmp_path / "journal.jsonl"
+    assert main(["execute", str(plan), "--json", "--journal", str(journal)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "succeeded" and out["steps_done"] == 2 and out["error"] is None
+    goal = rotation_plan(("m1",))["steps"][-1]["waypoints"][-1]["slg_deg"]["m1"]
+    assert np.abs(np.array(out["final_slg_deg"]["m1"]) - goal).max() < 0.6
+    lines = [json.loads(line) for line in journal.read_text().splitlines()]
+    assert [e["event"] for e in lines][-1] == "finished"
+
+
+def test_execute_fails_with_exit_1_when_the_start_does_not_match(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    doc = rotation_plan(("m1",))
+    # A start outside the SLG range is refused before any device is touched.
+    doc["start"]["modules"][0]["slg_deg"][2] = 200.0
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps(doc))
+    assert main(["execute", str(plan), "--json"]) == 1
+    err = capsys.readouterr().err
+    assert "start.modules[0].slg_deg[2]: SLG_AD of m1 is 200 deg" in err
+
+
+def test_execute_bad_input_exits_2_with_a_message(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps(rotation_plan(("m1",))))
+    assert main(["execute", str(plan), "--ports", "m1"]) == 2
+    assert "--ports: 'm1' is not MODULE=PORT" in capsys.readouterr().err
+    assert main(["execute", str(tmp_path / "missing.json")]) == 2
+    assert "cannot read the plan" in capsys.readouterr().err
+
+
+def test_experiment_helix_json(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    figure = tmp_path / "helix.png"
+    assert main(["experiment", "helix", "--no-redundant", "--json", "--plot", str(figure)]) == 0
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert [r["redundant"] for r in runs] == [False]
+    assert runs[0]["goals"] == 50 and runs[0]["rmse_deg"] > 1.0
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
