@@ -207,14 +207,14 @@ class PlanExecutor:
 
     def _finish(self, error: str | None) -> None:
         if self._estop.is_set():
-            confirmed = []
+            confirmed, failed = [], {}
             for mid, client in self.clients.items():
                 try:
                     client.estop()
                     confirmed.append(mid)
-                except BridgeError:
-                    pass
-            self._record("estop", None, confirmed=confirmed)
+                except BridgeError as exc:
+                    failed[mid] = str(exc)
+            self._record("estop", None, confirmed=confirmed, failed=failed)
         elif self.status != ExecutionStatus.SUCCEEDED:
             for client in self.clients.values():
                 with contextlib.suppress(BridgeError):

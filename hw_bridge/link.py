@@ -141,12 +141,15 @@ class Link:
                     return message
         return None
 
-    def close(self) -> None:
+    def stop_keepalive(self) -> None:
         if self._keepalive is not None:
             self._keepalive_stop.set()
             if self._keepalive is not threading.current_thread():
                 self._keepalive.join(timeout=1.0)
             self._keepalive = None
+
+    def close(self) -> None:
+        self.stop_keepalive()
         self.transport.close()
 
     # --------------------------------------------------------- commands
@@ -229,7 +232,8 @@ class Link:
         if not self._lock.acquire(blocking=False):
             return
         try:
-            if not self._in_session or self.since_last_tx() < self.settings.keepalive_s:
+            quiet = self.since_last_tx() < self.settings.keepalive_s
+            if not self._in_session or self._rebooted is not None or quiet:
                 return
             if self._pending is None:
                 self.request(Ping())
@@ -328,9 +332,10 @@ class Link:
         return message
 
     def _check_reboot(self) -> None:
-        if self._rebooted is not None:
-            hello, self._rebooted = self._rebooted, None
-            self._in_session = False
+        # The flag stays until open(): after a reboot every command fails, whichever
+        # thread (owner or keep-alive) happens to notice first.
+        hello = self._rebooted
+        if hello is not None:
             raise DeviceRebooted(
                 f"{self.name}: the device rebooted (reset cause {hello.reset_cause!r}); "
                 "its relays are open and its command history is gone"

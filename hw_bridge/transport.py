@@ -89,10 +89,12 @@ class SerialTransport:
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(f"{url}: cannot open port: {exc}") from exc
         self._closed = threading.Event()
+        self._write_lock = threading.Lock()  # an emergency STOP may come from any thread
 
     def write(self, data: bytes) -> None:
         try:
-            self._port.write(data)
+            with self._write_lock:
+                self._port.write(data)
         except (serial.SerialException, OSError, AttributeError, TypeError) as exc:
             raise LinkError(f"{self.name}: port vanished while writing: {exc}") from exc
 

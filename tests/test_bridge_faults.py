@@ -90,7 +90,7 @@ def _run_case(
 
 def test_clean_run_succeeds_and_ends_at_the_goal() -> None:
     result, _ = _run_case()
-    assert result.status == ExecutionStatus.SUCCEEDED and result.steps_done == 2
+    assert result.status == ExecutionStatus.SUCCEEDED and result.steps_done == 2, result.error
     goal = np.array(PLAN.steps[-1].waypoints[-1].slg_deg["m1"])
     assert np.abs(np.degrees(result.final_slg_rad["m1"]) - goal).max() < 0.6
 
@@ -106,19 +106,22 @@ def test_one_byte_at_a_time() -> None:
         with server.locked():
             for mid in IDS:
                 server.modules[mid].trickle = True
-        for mid, client in clients.items():
+        for client in clients.values():
             client.link.close()
+        time.sleep(0.05)  # let the device see the port close, so the open resets it
+        for mid, client in clients.items():
             port = server.modules[mid].port
             assert port is not None
             link = Link(_ByteByByte(port), settings=FAST, expect_id=mid)
             link.open()
+            link.start_keepalive()
             client.link = link
             with server.locked():
                 server.modules[mid].engine.executed.clear()  # the audit starts with this link
         _calibrate(clients)
 
     result, _ = _run_case(setup)
-    assert result.status == ExecutionStatus.SUCCEEDED
+    assert result.status == ExecutionStatus.SUCCEEDED, result.error
 
 
 def test_twenty_percent_byte_loss_is_reported_truthfully() -> None:
@@ -130,7 +133,7 @@ def test_twenty_percent_byte_loss_is_reported_truthfully() -> None:
 
     result, clients = _run_case(setup)
     # A 38-byte STATE frame survives 20% loss once in 5000 tries: the link gives up.
-    assert result.status == ExecutionStatus.INTERRUPTED
+    assert result.status == ExecutionStatus.INTERRUPTED, result.error
     assert "no reply" in (result.error or "")
     assert sum(c.link.stats.retransmissions for c in clients.values()) > 0
 
@@ -143,7 +146,7 @@ def test_bit_flips_are_caught_by_the_crc_and_retransmitted() -> None:
                 server.modules[mid].engine.faults.corrupt_tx = 0.005
 
     result, clients = _run_case(setup)
-    assert result.status == ExecutionStatus.SUCCEEDED
+    assert result.status == ExecutionStatus.SUCCEEDED, result.error
     assert sum(c.link.stats.retransmissions for c in clients.values()) > 0
 
 
@@ -159,7 +162,7 @@ def test_64_kilobytes_of_garbage_then_normal_operation() -> None:
             client.link.request(Ping())  # resynchronised on both sides
 
     result, _ = _run_case(setup)
-    assert result.status == ExecutionStatus.SUCCEEDED
+    assert result.status == ExecutionStatus.SUCCEEDED, result.error
 
 
 def test_duplicate_and_out_of_order_sequence_numbers() -> None:
@@ -203,7 +206,7 @@ def test_reboot_mid_trajectory_interrupts_truthfully() -> None:
         _after(0.6, lambda: server.call(lambda: engine.reset(ResetCause.WATCHDOG, server.now())))
 
     result, _ = _run_case(during=during)
-    assert result.status == ExecutionStatus.INTERRUPTED
+    assert result.status == ExecutionStatus.INTERRUPTED, result.error
     assert "rebooted" in (result.error or "")
     assert result.steps_done == 0
 
@@ -215,7 +218,7 @@ def test_port_vanishing_mid_trajectory_interrupts() -> None:
     with sim_server(_specs()) as server, clients_for(server, IDS) as clients:
         _calibrate(clients)
         result = _execute(server, clients, lambda ex: during(server, ex))
-    assert result.status == ExecutionStatus.INTERRUPTED
+    assert result.status == ExecutionStatus.INTERRUPTED, result.error
     assert result.steps_done == 0
     assert result.journal[-1].detail["status"] == "interrupted"
 
@@ -226,7 +229,7 @@ def test_slow_device_still_works() -> None:
             server.modules["m1"].engine.faults.delay_s = 0.03
 
     result, _ = _run_case(setup)
-    assert result.status == ExecutionStatus.SUCCEEDED
+    assert result.status == ExecutionStatus.SUCCEEDED, result.error
 
 
 def test_stuck_sensor_fails_the_execution_and_stops_the_motors() -> None:
@@ -234,7 +237,7 @@ def test_stuck_sensor_fails_the_execution_and_stops_the_motors() -> None:
         _after(0.3, lambda: server.call(lambda: server.modules["m1"].engine.stick_sensor(BC)))
 
     result, _ = _run_case(during=during)
-    assert result.status == ExecutionStatus.FAILED
+    assert result.status == ExecutionStatus.FAILED, result.error
     assert "SLG_BC" in (result.error or "") and "stuck" in (result.error or "")
 
 
@@ -244,13 +247,14 @@ def test_stalled_motor_fails_the_execution() -> None:
             server.modules["m2"].engine.faults.stalled.add(BC)
 
     result, _ = _run_case(setup)
-    assert result.status == ExecutionStatus.FAILED
+    assert result.status == ExecutionStatus.FAILED, result.error
     assert "m2: SLG_BC" in (result.error or "")
 
 
 def test_deadman_opens_every_relay_within_250_ms_of_silence() -> None:
     with sim_server(_specs()) as server, clients_for(server, ["m1"]) as clients:
         client = clients["m1"]
+        client.link.stop_keepalive()  # the host goes quiet entirely
         client.drive([(Direction.EXTEND, 2000)] * 6)
         silent_from = time.monotonic()
         time.sleep(0.15)
@@ -270,21 +274,22 @@ def test_cancel_aborts_with_motors_off() -> None:
         _after(0.5, executor.cancel)
 
     result, _ = _run_case(during=during)
-    assert result.status == ExecutionStatus.ABORTED
+    assert result.status == ExecutionStatus.ABORTED, result.error
     assert result.error == "cancelled by the caller"
 
 
 def test_emergency_stop_opens_every_relay_and_latches() -> None:
     def during(server: SimServer, executor: PlanExecutor) -> None:
         _after(0.5, executor.estop)
+        time.sleep(0.03)  # the STOP frames reach the devices
         with server.locked():
             for mid in IDS:
                 assert server.modules[mid].engine.energised() == [0] * 10
 
     result, _ = _run_case(during=during)
-    assert result.status == ExecutionStatus.ABORTED
+    assert result.status == ExecutionStatus.ABORTED, result.error
     assert result.journal[-2].event == "estop"
-    assert sorted(result.journal[-2].detail["confirmed"]) == list(IDS)
+    assert sorted(result.journal[-2].detail["confirmed"]) == list(IDS), result.journal[-2]
 
 
 @pytest.mark.parametrize("module", IDS)
@@ -299,6 +304,6 @@ def test_start_state_mismatch_fails_before_anything_moves(module: str) -> None:
         result = _execute(server, clients)
         with server.locked():
             moved = [t for _, t in server.modules[module].engine.executed if t == MsgType.DRIVE]
-    assert result.status == ExecutionStatus.FAILED
+    assert result.status == ExecutionStatus.FAILED, result.error
     assert f"{module}: SLG_AB measures" in (result.error or "")
     assert moved == [MsgType.DRIVE] * len(moved) and len(moved) <= 1  # only the all-off
