@@ -49,10 +49,27 @@ class LoopStats:
 
 
 def read_all(clients: Mapping[str, ModuleClient]) -> dict[str, Reading]:
-    """Read every module with the READ_STATEs in flight together."""
-    for client in clients.values():
-        client.begin_read()
-    return {mid: client.finish_read() for mid, client in clients.items()}
+    """Read every module with the READ_STATEs in flight together.
+
+    Every reply is collected even when one fails, so no link is left with a command
+    outstanding; then the first error is raised.
+    """
+    started = []
+    try:
+        for mid, client in clients.items():
+            client.begin_read()
+            started.append(mid)
+    finally:
+        readings: dict[str, Reading] = {}
+        error: BaseException | None = None
+        for mid in started:
+            try:
+                readings[mid] = clients[mid].finish_read()
+            except BaseException as exc:
+                error = error or exc
+        if error is not None:
+            raise error
+    return readings
 
 
 def all_off(clients: Mapping[str, ModuleClient]) -> list[str]:
@@ -85,9 +102,9 @@ def run_loop(
     stats = stats if stats is not None else LoopStats()
     sent: dict[str, list[DriveEntry]] = {mid: [_OFF] * 6 for mid in runs}
     start = clock.now()
+    next_tick = start
     try:
         while True:
-            tick_start = clock.now()
             reason = should_stop()
             if reason is not None:
                 raise StopRequested(reason)
@@ -101,13 +118,26 @@ def run_loop(
                 if entries != sent[mid] or any(d != Direction.OFF for d, _ in entries):
                     pending.append((mid, clients[mid].begin_drive(entries)))
                     sent[mid] = entries
-            for mid, seq in pending:
-                clients[mid].finish_drive(seq)
+            errors = []
+            for mid, seq in pending:  # collect them all before raising any
+                try:
+                    clients[mid].finish_drive(seq)
+                except BridgeError as exc:
+                    errors.append(exc)
+            if errors:
+                raise errors[0]
             stats.commands += len(pending)
             stats.ticks += 1
             if all(run.done for run in runs.values()):
                 break
-            clock.sleep(tick_s - (clock.now() - tick_start))
+            # A fixed schedule, so sleep overshoot and an occasional slow tick do not
+            # lower the rate; more than 5 ticks behind, it restarts from now instead
+            # of bursting to catch up.
+            next_tick += tick_s
+            now = clock.now()
+            if next_tick < now - 5 * tick_s:
+                next_tick = now
+            clock.sleep(next_tick - now)
     except BaseException:
         with contextlib.suppress(BaseException):
             all_off(clients)

@@ -206,6 +206,8 @@ class PlanExecutor:
         return ExecutionResult(self.status, self.steps_done, final, error, list(self.journal))
 
     def _finish(self, error: str | None) -> None:
+        for client in self.clients.values():
+            client.link.abandon()
         if self._estop.is_set():
             confirmed, failed = [], {}
             for mid, client in self.clients.items():

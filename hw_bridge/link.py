@@ -193,6 +193,11 @@ class Link:
             finally:
                 self._pending = None
 
+    def abandon(self) -> None:
+        """Forget an outstanding command whose owner gave up on it (after an error)."""
+        with self._lock:
+            self._pending = None
+
     def request(self, message: Message) -> Message:
         """Send ``message`` and return its reply (ACK, NACK, INFO or STATE)."""
         return self.collect(self.send(message))

@@ -256,16 +256,21 @@ def test_deadman_opens_every_relay_within_250_ms_of_silence() -> None:
         client = clients["m1"]
         client.link.stop_keepalive()  # the host goes quiet entirely
         client.drive([(Direction.EXTEND, 2000)] * 6)
-        silent_from = time.monotonic()
-        time.sleep(0.15)
+        time.sleep(0.1)
         with server.locked():
             assert server.modules["m1"].engine.energised()[:6] == [1] * 6
-        time.sleep(0.13)
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            with server.locked():
+                engine = server.modules["m1"].engine
+                if engine.latched == Fault.DEADMAN:
+                    break
+            time.sleep(0.01)
         with server.locked():
-            engine = server.modules["m1"].engine
             assert engine.energised() == [0] * 10
-            assert engine.latched == Fault.DEADMAN
-            assert time.monotonic() - silent_from < 0.5
+            ((tripped, last_valid),) = engine.deadman_trips
+        # on the device's clock: between 250 ms and one 5 ms tick later
+        assert 0.250 <= tripped - last_valid <= 0.2551
         assert client.read().faults == Fault.DEADMAN
 
 

@@ -143,6 +143,7 @@ class SimEngine:
         self._time = now
         self.executed: list[tuple[int, int]] = []  # (seq, type) of every executed command
         self._stuck_raw: dict[int, int] = {}
+        self.deadman_trips: list[tuple[float, float]] = []  # (trip time, last valid frame)
         self.reset(ResetCause.POWER_ON, now)
 
     # ------------------------------------------------------------------ reset
@@ -241,6 +242,7 @@ class SimEngine:
     def _tick(self, now: float) -> None:
         if self._armed and not self._tripped and now - self._last_valid >= DEADMAN_S:
             self._tripped = True
+            self.deadman_trips.append((now, self._last_valid))
             self._all_off(abort_phase=True)
             self._latched |= Fault.DEADMAN
             self._unsolicited(Event(EventCode.DEADMAN_TRIPPED, self._latched), now)

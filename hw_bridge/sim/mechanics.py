@@ -60,8 +60,8 @@ class MechanicsParams:
     gravity_weight: float = 0.05
     gravity_dir: tuple[float, float, float] = (0.0, 0.0, -1.0)
     mounting_error_rad: FloatArray = field(default_factory=_default_mounting_error)
-    hook_lock_s: float = 1.0
-    hook_release_s: float = 0.8
+    hook_lock_s: float = 2.0
+    hook_release_s: float = 1.6
 
     @property
     def offsets_rad(self) -> FloatArray:
