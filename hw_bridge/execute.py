@@ -206,15 +206,17 @@ class PlanExecutor:
         return ExecutionResult(self.status, self.steps_done, final, error, list(self.journal))
 
     def _finish(self, error: str | None) -> None:
+        for client in self.clients.values():
+            client.link.abandon()
         if self._estop.is_set():
-            confirmed = []
+            confirmed, failed = [], {}
             for mid, client in self.clients.items():
                 try:
                     client.estop()
                     confirmed.append(mid)
-                except BridgeError:
-                    pass
-            self._record("estop", None, confirmed=confirmed)
+                except BridgeError as exc:
+                    failed[mid] = str(exc)
+            self._record("estop", None, confirmed=confirmed, failed=failed)
         elif self.status != ExecutionStatus.SUCCEEDED:
             for client in self.clients.values():
                 with contextlib.suppress(BridgeError):
