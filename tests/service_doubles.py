@@ -91,7 +91,7 @@ def _between(a: list[float], b: list[float], f: float) -> list[float]:
     return [x + f * (y - x) for x, y in zip(a, b, strict=True)]
 
 
-def simple_preview(plan: dict[str, Any]) -> str:
+def simple_preview(plan: dict[str, Any], options: dict[str, Any]) -> str:
     return f"<!doctype html><title>plan</title><p>{len(plan['steps'])} steps</p>"
 
 

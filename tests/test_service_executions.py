@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -87,19 +86,18 @@ def test_a_transition_changes_the_robots_topology(client: TestClient) -> None:
 
 
 def test_start_state_mismatch_moves_nothing(client: TestClient) -> None:
-    start = paper_start()
-    for m in start["modules"]:
-        if m["id"] == "M_C":
-            m["slg_deg"][1] -= 10.0
-    goal = copy.deepcopy(start)
-    goal["modules"][2]["slg_deg"][1] -= 1.0
+    # a valid start, but not where the robot is: M_C's connector C 10 deg higher
+    start, goal = moved_goal(10.0), moved_goal(12.0)
     before = client.get("/robot").json()["modules"]["M_C"]["slg_deg"]
     r = client.post("/executions", json={"plan_id": _plan(client, start, goal)}, headers=AUTH)
     assert r.status_code == 409 and r.headers["content-type"] == "application/problem+json"
     body = r.json()
     assert body["code"] == "start_state_mismatch"
-    assert body["errors"][0]["pointer"] == "#/modules/M_C/slg_deg/1"
-    assert "SLG_AC" in body["errors"][0]["detail"]
+    pointers = {e["pointer"] for e in body["errors"]}
+    # connector C hangs on SLG_AC, SLG_BC and SLG_CD: the ones that differ
+    assert pointers and pointers <= {f"#/modules/M_C/slg_deg/{k}" for k in (1, 3, 5)}
+    assert all("M_C SLG_" in e["detail"] and "tolerance" in e["detail"] for e in body["errors"])
+    time.sleep(0.3)
     after = client.get("/robot").json()["modules"]["M_C"]["slg_deg"]
     assert max(abs(a - b) for a, b in zip(before, after, strict=True)) < 0.5
 

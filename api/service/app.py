@@ -100,7 +100,12 @@ def _start(
     if interrupted:
         _log.info("executions interrupted by the restart: %s", ", ".join(interrupted))
     jobs = PlanningJobs(
-        store, hub, domain.plan, workers=settings.workers, max_attempts=settings.max_attempts
+        store,
+        hub,
+        domain.plan,
+        workers=settings.workers,
+        max_attempts=settings.max_attempts,
+        warm_up=domain.warm_up,
     )
     jobs.start()
     return Service(settings, store, hub, domain, jobs, manager, robot)

@@ -6,32 +6,46 @@ problem items (JSON pointer and JSONPath) of the HTTP answers here.
 
 from __future__ import annotations
 
+import json
 import re
-from typing import Any
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
-from api.service.domain import ConfigurationCheck
+from api.service.domain import ConfigurationCheck, Domain
 from api.service.problems import ProblemItem, item
+from kinematics.assembly_validation import document_problems
 from topology.canonical import canonical_key
 from topology.configuration import Configuration
 from topology.convert import configuration_from_document, configuration_to_document
 from topology.document import ConfigurationDocument, document_from_data
-from topology.errors import ConfigurationFormatError, ModurError
+from topology.errors import ConfigurationFormatError, ReplayError
 from topology.parts import Port
 from topology.plan import PlanDocument
-from topology.structure import structure_problems
+
+if TYPE_CHECKING:
+    from kinematics.replay_report import ReplayReport
 
 __all__ = [
+    "EXAMPLES",
     "apply_changes",
     "check_configuration",
+    "domain",
+    "example_start",
     "parse_json_path",
+    "plan_job",
+    "preview_html",
     "replay_report",
     "slg_of",
     "topology_differences",
+    "warm_up",
     "with_slg",
 ]
 
+#: The example configurations of the checkout this package runs from.
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "paper_transition"
 _TOKEN = re.compile(r"\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]|\[\"((?:[^\"\\]|\\.)*)\"\]")
 
 
@@ -73,12 +87,13 @@ def _format_items(exc: ConfigurationFormatError) -> list[ProblemItem]:
 
 
 def check_configuration(data: Any) -> ConfigurationCheck:
-    """Every problem of a configuration document: format, then structure (all at once)."""
+    """Every problem of a configuration document: its format, then its structure, then
+    (when the structure is sound) its geometry: joint states, loops, overlaps."""
     try:
         document = document_from_data(data)
     except ConfigurationFormatError as exc:
         return ConfigurationCheck(valid=False, errors=_format_items(exc))
-    problems = structure_problems(document)
+    problems = document_problems(document)  # structure, then (when sound) geometry
     normalised = document.model_dump(mode="json")
     if problems:
         errors = [item(parse_json_path(p.path), p.message, p.code) for p in problems]
@@ -189,17 +204,120 @@ def topology_differences(robot: dict[str, Any], start: dict[str, Any]) -> list[P
     return out
 
 
-def replay_report(plan: dict[str, Any]) -> dict[str, Any]:
-    """The simulator's report of a plan document (``kinematics.replay``) as JSON data.
+def _plan_document(plan: dict[str, Any]) -> PlanDocument:
+    try:
+        return PlanDocument.model_validate(plan)
+    except ValidationError as exc:
+        raise ReplayError(f"the stored plan is not a plan document: {exc}") from exc
 
-    Raises:
-        ModurError: the plan's start or goal is not a configuration at all.
-    """
+
+def _goal_joint_states(options: dict[str, Any]) -> tuple[str, ...]:
+    wanted = options.get("goal_joint_states")
+    return ("*",) if wanted is None else tuple(wanted)
+
+
+def _replay(plan: dict[str, Any], options: dict[str, Any]) -> ReplayReport:
     from kinematics.replay import replay
 
-    try:
-        document = PlanDocument.model_validate(plan)
-    except ValidationError as exc:
-        raise ModurError(f"the stored plan is not a plan document: {exc}") from exc
-    report: dict[str, Any] = replay(document).to_json()
+    return replay(
+        _plan_document(plan),
+        up_to_renaming=options.get("match", "renaming") == "renaming",
+        goal_joint_states=_goal_joint_states(options),
+    )
+
+
+def replay_report(plan: dict[str, Any], options: dict[str, Any]) -> dict[str, Any]:
+    """The simulator's report of a plan document (``kinematics.replay``) as JSON data,
+    checking the goal as the request asked (renaming, goal joint states).
+
+    Raises:
+        ReplayError: the stored plan is not a plan document.
+        ConfigurationFormatError, StructureError: its start or goal is not a configuration.
+    """
+    report: dict[str, Any] = _replay(plan, options).to_json()
     return report
+
+
+def preview_html(plan: dict[str, Any], options: dict[str, Any]) -> str:
+    """The standalone HTML animation of a plan (``modur preview``'s page)."""
+    from api.preview import render_html
+    from kinematics.preview_frames import plan_frames
+
+    report = _replay(plan, options)
+    data = plan_frames(report).to_json(report)
+    data["kinds"] = [step["kind"] for step in plan["steps"]]
+    return render_html(data, title="MODUR plan preview")
+
+
+def plan_job(
+    start: dict[str, Any],
+    goal: dict[str, Any],
+    options: dict[str, Any],
+    *,
+    should_stop: Callable[[], bool],
+    progress: Callable[[dict[str, Any]], None],
+) -> dict[str, Any]:
+    """One planning call (:func:`planner.plan`) on configuration documents; runs in a
+    planning worker process. Returns the plan document as JSON data.
+
+    Raises:
+        InvalidProblem, NoPlanFound, PlanningTimeout, PlanningCancelled: the planner's.
+        InputError: an option the planner refuses.
+    """
+    from planner import ALL_MODULES, PlanOptions, plan
+
+    wanted = options.get("goal_joint_states")
+    plan_options = PlanOptions(
+        planner=options.get("planner", "astar"),
+        ompl_planner=options.get("ompl_planner", "RRTConnect"),
+        time_limit_s=float(options["time_limit_s"]),
+        max_expansions=options.get("max_expansions") or PlanOptions.max_expansions,
+        seed=int(options.get("seed", 0)),
+        match=options.get("match", "renaming"),
+        goal_joint_states=ALL_MODULES if wanted is None else tuple(wanted),
+    )
+    document = plan(
+        _configuration(start),
+        _configuration(goal),
+        plan_options,
+        should_stop=should_stop,
+        progress=progress,
+    )
+    out: dict[str, Any] = document.model_dump(mode="json")
+    return out
+
+
+def warm_up() -> None:
+    """In a fresh planning process: load the planner before the first job needs it."""
+    import planner
+    import planner.planning  # noqa: F401
+
+
+def example_start() -> dict[str, Any]:
+    """The start of the paper's transition experiment (``examples/paper_transition``).
+
+    Raises:
+        ConfigurationFormatError: the example file is missing or unreadable.
+    """
+    path = EXAMPLES / "start.json"
+    try:
+        data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ConfigurationFormatError(f"{path}: the paper's example is missing ({exc})") from exc
+    return data
+
+
+def domain() -> Domain:
+    """The project's planner, simulator, preview and topology rules."""
+    return Domain(
+        check_configuration=check_configuration,
+        plan=plan_job,
+        replay=replay_report,
+        preview=preview_html,
+        apply_changes=apply_changes,
+        slg_of=slg_of,
+        with_slg=with_slg,
+        topology_differences=topology_differences,
+        example_start=example_start,
+        warm_up=warm_up,
+    )

@@ -41,9 +41,10 @@ class Domain:
         check_configuration: document -> :class:`ConfigurationCheck` (never raises
             for a bad document; the problems are the answer).
         plan: the planning function run in a worker process (a module-level function).
-        replay: plan document -> the simulator's report as JSON data (``"ok"``,
-            ``"steps"``).
-        preview: plan document -> a standalone HTML page.
+        replay: (plan document, the request's planner options) -> the simulator's
+            report as JSON data (``"ok"``, ``"steps"``); the options say how the
+            goal is matched.
+        preview: (plan document, options) -> a standalone HTML page.
         apply_changes: (configuration, journal entries of confirmed steps) -> the
             configuration with their connections made and released.
         slg_of: configuration -> module id -> its six SLG angles (deg).
@@ -53,20 +54,24 @@ class Domain:
             module, connection or deflection in which their topologies differ.
         example_start: the configuration simulated modules start in (the paper's
             example), or ``None``.
+        warm_up: run once in every planning process before its first job (imports),
+            a module-level function; or ``None``.
     """
 
     check_configuration: Callable[[Any], ConfigurationCheck]
     plan: PlanFunction
-    replay: Callable[[dict[str, Any]], dict[str, Any]]
-    preview: Callable[[dict[str, Any]], str]
+    replay: Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]
+    preview: Callable[[dict[str, Any], dict[str, Any]], str]
     apply_changes: Callable[[dict[str, Any], list[dict[str, Any]]], dict[str, Any]]
     slg_of: Callable[[dict[str, Any]], dict[str, list[float]]]
     with_slg: Callable[[dict[str, Any], dict[str, list[float]]], dict[str, Any]]
     topology_differences: Callable[[dict[str, Any], dict[str, Any]], list[ProblemItem]]
     example_start: Callable[[], dict[str, Any]] | None = None
+    warm_up: Callable[[], None] | None = None
 
 
 def default_domain() -> Domain:
     """The project's own implementations (imported here, not at module import)."""
-    # The planner and the preview writer are wired here once they are part of the build.
-    raise NotImplementedError("the planner is not part of this build yet")
+    from api.service.core_adapters import domain
+
+    return domain()

@@ -92,8 +92,10 @@ def _die_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="modur-parent-watch", daemon=True).start()
 
 
-def _warm(plan_fn: PlanFunction) -> str:
-    """Imports ``plan_fn``'s module in the worker (by unpickling it) before any job."""
+def _warm(plan_fn: PlanFunction, warm_up: Callable[[], None] | None) -> str:
+    """Imports ``plan_fn``'s module in the worker (by unpickling it), then ``warm_up``."""
+    if warm_up is not None:
+        warm_up()
     return getattr(plan_fn, "__module__", "")
 
 
@@ -190,8 +192,10 @@ class PlanningJobs:
         *,
         workers: int = 1,
         max_attempts: int = 2,
+        warm_up: Callable[[], None] | None = None,
     ) -> None:
         self._store, self._hub, self._plan_fn = store, hub, plan_fn
+        self._warm_up = warm_up
         self._workers, self._max_attempts = workers, max_attempts
         self._ctx = mp.get_context("spawn")
         self._flags: Any = self._ctx.RawArray("b", workers)
@@ -218,7 +222,7 @@ class PlanningJobs:
             initargs=(self._flags, self._progress, os.getpid()),
         )
         for _ in range(self._workers):
-            pool.submit(_warm, self._plan_fn)  # start and import before the first job
+            pool.submit(_warm, self._plan_fn, self._warm_up)  # start before the first job
         return pool
 
     def wake(self) -> None:

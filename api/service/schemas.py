@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
 from api.service.problems import Problem, ProblemItem
+from planner.paths import PLANNERS
 
 __all__ = [
     "CancelPublic",
@@ -60,6 +61,19 @@ class PlanRequest(_Request):
     match: Literal["renaming", "exact"] = Field(
         "renaming", description="goal matched up to renaming modules, or by exact ids"
     )
+    goal_joint_states: list[str] | None = Field(
+        None,
+        max_length=1000,
+        description="goal module ids whose joint states the plan must reach; "
+        "null (default): every module's; []: the topology only",
+    )
+
+    @field_validator("ompl_planner")
+    @classmethod
+    def _known_planner(cls, value: str) -> str:
+        if value not in PLANNERS:
+            raise ValueError(f"{value!r} is not one of {', '.join(PLANNERS)}")
+        return value
 
 
 class PlanPublic(BaseModel):

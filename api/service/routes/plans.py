@@ -152,14 +152,16 @@ def _event_id(value: str | None) -> int:
 _SSE_HEADERS = {"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
 
 
-def _succeeded(service: Service, plan_id: str) -> dict[str, Any]:
-    row = _plan_row(service, plan_id)
+def _succeeded(service: Service, plan_id: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The plan document of a succeeded plan, and its request's options."""
+    row = service.store.get_plan(plan_id, with_request=True)
+    if row is None:
+        raise ApiProblem("not_found", f"no plan {plan_id}", status=404)
     if row["status"] in ("queued", "running"):
         raise ApiProblem("plan_not_ready", f"plan {plan_id} is still {row['status']}")
     if row["status"] != "succeeded":
         raise ApiProblem("plan_not_succeeded", f"plan {plan_id} {row['status']}: no plan")
-    plan: dict[str, Any] = row["plan"]
-    return plan
+    return row["plan"], row["request"].get("options", {})
 
 
 @router.get("/plans/{plan_id}/replay", responses=CONFLICT)
@@ -167,7 +169,7 @@ def plan_replay(plan_id: str, service: ServiceDep) -> JSONResponse:
     """The simulator's replay report of a succeeded plan (``ok``, ``steps``)."""
     cached = service.store.artifact(plan_id, "replay")
     if cached is None:
-        report = service.domain.replay(_succeeded(service, plan_id))
+        report = service.domain.replay(*_succeeded(service, plan_id))
         cached = json.dumps(report, allow_nan=False)
         service.store.cache_artifact(plan_id, "replay", cached)
     return JSONResponse(json.loads(cached))
@@ -182,6 +184,6 @@ def plan_preview(plan_id: str, service: ServiceDep) -> HTMLResponse:
     """A standalone HTML animation of a succeeded plan (works offline)."""
     cached = service.store.artifact(plan_id, "preview")
     if cached is None:
-        cached = service.domain.preview(_succeeded(service, plan_id))
+        cached = service.domain.preview(*_succeeded(service, plan_id))
         service.store.cache_artifact(plan_id, "preview", cached)
     return HTMLResponse(cached)
