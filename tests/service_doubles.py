@@ -95,7 +95,7 @@ def simple_preview(plan: dict[str, Any], options: dict[str, Any]) -> str:
     return f"<!doctype html><title>plan</title><p>{len(plan['steps'])} steps</p>"
 
 
-def test_domain() -> Domain:
+def doubles_domain() -> Domain:
     return Domain(
         check_configuration=core_adapters.check_configuration,
         plan=trivial_plan,

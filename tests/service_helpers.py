@@ -14,14 +14,14 @@ from fastapi.testclient import TestClient
 
 from api.service import ServiceSettings, create_app
 from kinematics.module import pose_to_slg, slg_to_pose
-from tests.service_doubles import paper_start, test_domain
+from tests.service_doubles import paper_start, doubles_domain
 
 TERMINAL = {"succeeded", "failed", "cancelled", "aborted", "interrupted"}
 
 
 @contextmanager
 def service_client(db_path: Path, **settings: Any) -> Iterator[TestClient]:
-    app = create_app(ServiceSettings(db_path=db_path, **settings), domain=test_domain())
+    app = create_app(ServiceSettings(db_path=db_path, **settings), domain=doubles_domain())
     with TestClient(app, raise_server_exceptions=False) as client:
         yield client
 

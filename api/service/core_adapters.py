@@ -21,7 +21,7 @@ from topology.canonical import canonical_key
 from topology.configuration import Configuration
 from topology.convert import configuration_from_document, configuration_to_document
 from topology.document import ConfigurationDocument, document_from_data
-from topology.errors import ConfigurationFormatError, ReplayError
+from topology.errors import ConfigurationFormatError, ModurError, ReplayError
 from topology.parts import Port
 from topology.plan import PlanDocument
 
@@ -93,8 +93,13 @@ def check_configuration(data: Any) -> ConfigurationCheck:
         document = document_from_data(data)
     except ConfigurationFormatError as exc:
         return ConfigurationCheck(valid=False, errors=_format_items(exc))
-    problems = document_problems(document)  # structure, then (when sound) geometry
     normalised = document.model_dump(mode="json")
+    try:
+        problems = document_problems(document)  # structure, then (when sound) geometry
+    except ModurError as exc:  # a numerical failure on a strange document is its problem
+        return ConfigurationCheck(
+            valid=False, errors=[item([], str(exc), exc.code)], configuration=normalised
+        )
     if problems:
         errors = [item(parse_json_path(p.path), p.message, p.code) for p in problems]
         return ConfigurationCheck(valid=False, errors=errors, configuration=normalised)
