@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 
 from api.service import ServiceSettings, create_app
 from kinematics.module import pose_to_slg, slg_to_pose
-from tests.service_doubles import paper_start, doubles_domain
+from tests.service_doubles import doubles_domain, paper_start
 
 TERMINAL = {"succeeded", "failed", "cancelled", "aborted", "interrupted"}
 

@@ -63,6 +63,7 @@ def test_execution_moves_the_robot_and_journals_every_step(client: TestClient) -
     assert robot["configuration"]["modules"][2]["slg_deg"] == measured
 
 
+@pytest.mark.slow
 def test_a_transition_changes_the_robots_topology(client: TestClient) -> None:
     plan = golden_plan()
     done = wait_final(client, _execute(client, _stored_plan(client, plan)), timeout_s=60.0)

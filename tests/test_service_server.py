@@ -75,9 +75,12 @@ def _plan(http: httpx.Client, **extra: Any) -> httpx.Response:
 
 
 def test_serves_plans_and_events_and_stops_cleanly(tmp_path: Path, servers: list[Server]) -> None:
-    server = Server(tmp_path / "db.sqlite3")
+    server = Server(tmp_path / "db.sqlite3", env={"MODUR_TOKEN": TOKEN})
     servers.append(server)
     assert server.http.get("/health").json()["status"] == "ok"
+    assert server.http.post("/estop").status_code == 401  # the token guards the robot
+    r = server.http.post("/estop", headers={"Authorization": f"Bearer {TOKEN}"})
+    assert r.status_code == 200 and r.json()["failed"] == {}
     r = _plan(server.http, max_expansions=30)
     assert r.status_code == 202
     events = []
@@ -170,15 +173,6 @@ def _token_file(tmp_path: Path) -> Path:
     path = tmp_path / "token"
     path.write_text(TOKEN + "\n")
     return path
-
-
-def test_token_guards_the_robot_over_http(tmp_path: Path, servers: list[Server]) -> None:
-    server = Server(tmp_path / "db.sqlite3", env={"MODUR_TOKEN": TOKEN})
-    servers.append(server)
-    assert server.http.post("/estop").status_code == 401
-    r = server.http.post("/estop", headers={"Authorization": f"Bearer {TOKEN}"})
-    assert r.status_code == 200 and r.json()["failed"] == {}
-    server.stop()
 
 
 def test_refuses_to_listen_beyond_loopback_without_a_token(

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import hmac
-from dataclasses import dataclass
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -18,7 +20,30 @@ from api.service.robot import RobotBackend
 from api.service.settings import ServiceSettings
 from api.service.store import Store
 
-__all__ = ["Authorized", "Service", "ServiceDep", "get_service", "require_token"]
+__all__ = ["Authorized", "LruBytes", "Service", "ServiceDep", "get_service", "require_token"]
+
+
+class LruBytes:
+    """A small least-recently-used map of response bodies (thread-safe)."""
+
+    def __init__(self, capacity: int = 512) -> None:
+        self._capacity = capacity
+        self._items: OrderedDict[str, bytes] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: str) -> bytes | None:
+        with self._lock:
+            value = self._items.get(key)
+            if value is not None:
+                self._items.move_to_end(key)
+            return value
+
+    def put(self, key: str, value: bytes) -> None:
+        with self._lock:
+            self._items[key] = value
+            self._items.move_to_end(key)
+            while len(self._items) > self._capacity:
+                self._items.popitem(last=False)
 
 
 @dataclass
@@ -32,9 +57,11 @@ class Service:
     jobs: PlanningJobs
     executions: ExecutionManager
     robot: RobotBackend
+    finished_plans: LruBytes = field(default_factory=LruBytes)
 
 
-def get_service(request: Request) -> Service:
+async def get_service(request: Request) -> Service:
+    # async: a plain function dependency would cost every request a thread hop
     service: Service | None = getattr(request.app.state, "service", None)
     if service is None:
         raise ApiProblem("shutting_down", "the service is not running")
@@ -45,7 +72,7 @@ ServiceDep = Annotated[Service, Depends(get_service)]
 _bearer = HTTPBearer(auto_error=False, description="required when the service has a token")
 
 
-def require_token(
+async def require_token(
     service: ServiceDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:

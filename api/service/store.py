@@ -224,10 +224,34 @@ class Store:
         out["cancel_requested"] = bool(out["cancel_requested"])
         return out
 
-    def plan_json(self, plan_id: str) -> str | None:
-        """The stored plan document as JSON text (no parse, for fast responses)."""
-        row = self._conn().execute("SELECT plan FROM plans WHERE id = ?", (plan_id,)).fetchone()
-        return None if row is None else row[0]
+    def plan_view_json(self, plan_id: str) -> tuple[str, bytes] | None:
+        """(status, the ``GET /plans/{id}`` body as JSON bytes), built from the stored
+        JSON text without parsing the plan document again; ``None``: no such plan."""
+        row = (
+            self._conn()
+            .execute(
+                "SELECT id, status, plan, error, stats, attempts, cancel_requested, "
+                "created_at, updated_at FROM plans WHERE id = ?",
+                (plan_id,),
+            )
+            .fetchone()
+        )
+        if row is None:
+            return None
+        head = _dumps({"id": row["id"], "status": row["status"]})[:-1]
+        tail = _dumps(
+            {
+                "attempts": row["attempts"],
+                "cancel_requested": bool(row["cancel_requested"]),
+                "created_at": row["created_at"],
+                "updated_at": row["updated_at"],
+            }
+        )[1:]
+        parts = (
+            f'{head},"plan":{row["plan"] or "null"},"error":{row["error"] or "null"},'
+            f'"stats":{row["stats"] or "{}"},{tail}'
+        )
+        return str(row["status"]), parts.encode()
 
     def queued_plans(self) -> list[str]:
         rows = self._conn().execute(

@@ -96,9 +96,19 @@ def create_plan(request: PlanRequest, service: ServiceDep, response: Response) -
 
 
 @router.get("/plans/{plan_id}", response_model=PlanPublic)
-def get_plan(plan_id: str, service: ServiceDep) -> PlanPublic:
+async def get_plan(plan_id: str, service: ServiceDep) -> Response:
     """A planning job: status, plan once succeeded, error once failed, statistics."""
-    return _public(_plan_row(service, plan_id))
+    # The hot route: answered on the event loop from the stored JSON text (a terminal
+    # plan never changes, so its body is cached); the shape is PlanPublic's.
+    body = service.finished_plans.get(plan_id)
+    if body is None:
+        view = service.store.plan_view_json(plan_id)
+        if view is None:
+            raise ApiProblem("not_found", f"no plan {plan_id}", status=404)
+        status_now, body = view
+        if status_now in PLAN_TERMINAL:
+            service.finished_plans.put(plan_id, body)
+    return Response(body, media_type="application/json")
 
 
 @router.post(
