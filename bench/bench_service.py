@@ -102,19 +102,21 @@ class KeepBusy(threading.Thread):
 
 
 def measure_get(
-    host: str, port: int, plan_id: str, requests: int, clients: int
+    host: str, port: int, plan_id: Any, requests: int, clients: int
 ) -> dict[str, float]:
+    """``plan_id``: an id, or a callable giving the id to ask for at each request."""
+    ident = plan_id if callable(plan_id) else (lambda: plan_id)
     latencies: list[list[float]] = [[] for _ in range(clients)]
     per_client = requests // clients
     barrier = threading.Barrier(clients + 1)
 
     def work(k: int) -> None:
         client = Client(host, port)
-        client.request("GET", f"/plans/{plan_id}")  # connect before the clock starts
+        client.request("GET", f"/plans/{ident()}")  # connect before the clock starts
         barrier.wait()
         for _ in range(per_client):
             t0 = time.perf_counter()
-            status, _, _ = client.request("GET", f"/plans/{plan_id}")
+            status, _, _ = client.request("GET", f"/plans/{ident()}")
             latencies[k].append(time.perf_counter() - t0)
             assert status == 200
 
@@ -173,6 +175,10 @@ def main() -> int:
                 measure_get(host, port, first["id"], args.requests, args.clients)
                 for _ in range(args.runs)
             ]
+            live = [  # the latest submitted plan: queued or running, read from the store
+                measure_get(host, port, lambda: busy.submitted[-1], args.requests, args.clients)
+                for _ in range(args.runs)
+            ]
             busy.stop.set()
             busy.join()
             for plan_id in busy.submitted:
@@ -188,11 +194,16 @@ def main() -> int:
     print(f"machine: {_cpu()}, {os.cpu_count()} cores; {args.runs} runs; load {load}")
     samples = len(busy.busy_samples)
     print(f"planning worker busy in {100 * busy_share:.0f}% of {samples} samples (GET runs)")
-    for name, runs in (("GET /plans/{id}", gets), ("POST /plans", posts)):
+    table = (
+        ("GET finished plan", gets),
+        ("GET queued/running", live),
+        ("POST /plans", posts),
+    )
+    for name, runs in table:
         for key in runs[0]:
             values = [r[key] for r in runs]
             shown = ", ".join(f"{v:.1f}" for v in values)
-            print(f"{name:16s} {key:7s} median {statistics.median(values):8.1f}   runs: {shown}")
+            print(f"{name:19s} {key:7s} median {statistics.median(values):8.1f}   runs: {shown}")
     return 0
 
 

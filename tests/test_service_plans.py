@@ -78,6 +78,12 @@ def test_malformed_bodies_are_4xx_problems(client: TestClient) -> None:
     _problem(client.post("/plans", json=plan_request(time_limit_s=1e9)), 422, "validation_error")
 
 
+def test_oversized_bodies_are_413(client: TestClient) -> None:
+    big = b'{"start": "' + b"x" * (5 * 1024 * 1024) + b'"}'
+    r = client.post("/plans", content=big, headers={"content-type": "application/json"})
+    _problem(r, 413, "payload_too_large")
+
+
 def test_plan_names_the_bad_start_or_goal(client: TestClient) -> None:
     goal = paper_start()
     goal["connections"][0]["deflection_deg"] = 45

@@ -132,6 +132,11 @@ _COMMON_ERRORS = {
     "422": "the request does not match its schema, or names invalid configurations",
     "500": "internal error (a bug: please report it)",
 }
+_POST_ERRORS = {
+    "409": "conflict: the Idempotency-Key's first request is still running, or the "
+    "resource's state does not allow this",
+    "413": "request body over 4 MiB",
+}
 
 
 def _openapi(app: FastAPI) -> dict[str, Any]:
@@ -147,10 +152,13 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
     components.pop("HTTPValidationError", None)
     components.pop("ValidationError", None)
     for methods in schema.get("paths", {}).values():
-        for operation in methods.values():
+        for method, operation in methods.items():
             responses = operation.setdefault("responses", {})
             for code, description in _COMMON_ERRORS.items():
                 responses.setdefault(code, {"description": description})
+            if method == "post":
+                for code, description in _POST_ERRORS.items():
+                    responses.setdefault(code, {"description": description})
             if operation.get("security") or "401" in responses:
                 responses.setdefault("401", {"description": "bearer token missing or wrong"})
             for code, response in responses.items():

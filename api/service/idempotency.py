@@ -1,4 +1,5 @@
-"""``Idempotency-Key`` on POST requests, as an ASGI middleware over the store.
+"""``Idempotency-Key`` on POST requests, as an ASGI middleware over the store; it also
+refuses request bodies over :data:`MAX_BODY_BYTES`.
 
 The first request with a key claims it; its response, when 2xx, is stored with the
 request's fingerprint (method, path, query, body, credentials) before it is sent,
@@ -50,6 +51,10 @@ class IdempotencyMiddleware:
             await self.app(scope, receive, send)
             return
         headers = {k.decode("latin-1"): v.decode("latin-1") for k, v in scope["headers"]}
+        length = headers.get("content-length", "0")
+        if not length.isdigit() or int(length) > MAX_BODY_BYTES:
+            await _send(send, *_problem(413, "payload_too_large", "request body over 4 MiB"))
+            return
         key = headers.get("idempotency-key")
         store = self._store()
         if key is None or store is None:
