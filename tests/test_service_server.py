@@ -186,6 +186,21 @@ def test_refuses_to_listen_beyond_loopback_without_a_token(
     assert not (tmp_path / "x.sqlite3").exists()
 
 
+def test_a_start_up_failure_is_one_clear_line(tmp_path: Path) -> None:
+    bad = tmp_path / "not-a-db.sqlite3"
+    bad.write_bytes(b"these are not the pages of a database " * 200)
+    proc = subprocess.run(
+        [sys.executable, "-m", "api.cli.main", "serve", "--port", "0", "--db", str(bad)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert "cannot start" in proc.stderr and "not a MODUR database" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
 def test_serve_flags_are_checked(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert modur_main(["serve", "--sim", "m1,,m2", "--db", str(tmp_path / "x")]) == 2
     assert "--sim: item 2" in capsys.readouterr().err

@@ -129,12 +129,15 @@ def serve(app: Any, settings: Any, *, log_level: str = "warning") -> int:
     previous = signal.signal(signal.SIGTERM, lambda *_: None)
     try:
         server.run(sockets=[sock])
+    except SystemExit:  # uvicorn's way to end when the start-up failed
+        pass
     finally:
         signal.signal(signal.SIGTERM, previous)
         sock.close()
     if not server.started:
-        print("modur serve: the service did not start (see the log above)", file=sys.stderr)
-        return 1
+        error = getattr(app.state, "startup_error", None)
+        print("modur serve: the service did not start (see above)", file=sys.stderr)
+        return 2 if isinstance(error, InputError) else 1
     return 0
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api.service.context import Service
 from api.service.domain import Domain, default_domain
@@ -28,6 +29,7 @@ from api.service.routes import configurations, executions, plans, system
 from api.service.settings import ServiceSettings
 from api.service.store import Store
 from topology.document import configuration_json_schema
+from topology.errors import ModurError
 
 __all__ = ["RobotFactory", "create_app"]
 
@@ -53,7 +55,11 @@ def create_app(
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        service = _start(settings, domain or default_domain(), robot_factory)
+        try:
+            service = _start(settings, domain or default_domain(), robot_factory)
+        except (ModurError, OSError) as exc:
+            app.state.startup_error = exc  # reported in one line, not as a traceback
+            raise
         app.state.service = service
         try:
             yield
@@ -68,12 +74,37 @@ def create_app(
         lifespan=lifespan,
     )
     app.state.service = None
+    app.state.startup_error = None
     install_problem_handlers(app)
     for module in (configurations, plans, executions, system):
         app.include_router(module.router)
     app.add_middleware(IdempotencyMiddleware, store=lambda: _store_of(app))
+    app.add_middleware(_StartupMessages, state=app.state)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
+
+
+class _StartupMessages:
+    """A start-up that fails on a project error (a port that will not open, a database
+    from newer software) is reported as its message, not as a traceback."""
+
+    def __init__(self, app: ASGIApp, state: Any) -> None:
+        self.app, self.state = app, state
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "lifespan":
+            await self.app(scope, receive, send)
+            return
+
+        async def clean(message: Message) -> None:
+            error = self.state.startup_error
+            if message["type"] == "lifespan.startup.failed" and error is not None:
+                lines = [f"cannot start: {error}"]
+                lines += [f"  - {p}" for p in getattr(error, "problems", [])]
+                message = {**message, "message": "\n".join(lines)}
+            await send(message)
+
+        await self.app(scope, receive, clean)
 
 
 def _store_of(app: FastAPI) -> Store | None:
@@ -85,6 +116,16 @@ def _start(
     settings: ServiceSettings, domain: Domain, robot_factory: RobotFactory | None
 ) -> Service:
     store = Store(settings.db_path)
+    try:
+        return _start_on(store, settings, domain, robot_factory)
+    except BaseException:
+        store.close()
+        raise
+
+
+def _start_on(
+    store: Store, settings: ServiceSettings, domain: Domain, robot_factory: RobotFactory | None
+) -> Service:
     hub = EventHub()
     store.idempotency_clear_pending()
     requeued, failed = store.recover_plans(settings.max_attempts)
@@ -95,6 +136,18 @@ def _start(
 
         robot_factory = robot_from_settings
     robot = robot_factory(settings, store, domain)
+    try:
+        return _start_parts(store, hub, settings, domain, robot)
+    except BaseException:
+        robot.close()
+        raise
+
+
+def _start_parts(
+    store: Store, hub: EventHub, settings: ServiceSettings, domain: Domain, robot: RobotBackend
+) -> Service:
+    if domain.example_start is not None:
+        domain.check_configuration(domain.example_start())  # loads the kinematics' code
     manager = ExecutionManager(
         store, hub, robot, domain, start_tolerance_deg=settings.start_tolerance_deg
     )
