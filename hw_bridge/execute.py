@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from kinematics.calibration import estimate_unfold_error
 from kinematics.constants import SLG_NAMES
 from kinematics.motion import DEFAULT_MOTION, MotionModel
 from topology.errors import (
@@ -286,7 +287,10 @@ class PlanExecutor:
                 should_stop=self._should_stop,
                 on_tick=functools.partial(self._tick, step=i, waypoint=w, of=n),
             )
-        self._record("motion_done", i, slg_deg=self._measured(self._moving(step)))
+        moving = self._moving(step)
+        self._record(
+            "motion_done", i, slg_deg=self._measured(moving), unfold_rms_deg=self._unfold(moving)
+        )
         times = self.settings.connector_times
         if step.connect is not None:
             targets = list(zip(step.connect.modules, step.connect.connectors, strict=True))
@@ -352,6 +356,15 @@ class PlanExecutor:
                     module=mid,
                     message="local control: no single moving connector, using global",
                 )
+        return out
+
+    def _unfold(self, only: set[str]) -> dict[str, float | None]:
+        """The RMS misfit of the six measured angles to a valid shape: delta_e's estimate."""
+        out: dict[str, float | None] = {}
+        for mid in sorted(only):
+            slg = self._last[mid].slg_rad
+            rms = float(estimate_unfold_error(slg).rms_rad) if np.isfinite(slg).all() else None
+            out[mid] = None if rms is None else round(float(np.degrees(rms)), 4)
         return out
 
     def _measured(self, only: set[str] | None = None) -> dict[str, list[float | None]]:

@@ -53,6 +53,8 @@ def test_transition_connects_then_releases_and_the_journal_says_so() -> None:
         "finished",
     ]
     assert seen == result.journal  # the caller saw every entry as it was made
+    unfold = result.journal[3].detail["unfold_rms_deg"]  # delta_e from the redundancy
+    assert sorted(unfold) == ["m1", "m2", "m3"] and all(0 <= x < 9 for x in unfold.values())
     connected = result.journal[7]
     assert connected.detail["modules"] == ["m3", "m2"] and connected.detail["connectors"] == [
         "C",

@@ -36,7 +36,7 @@ def register(sub: Any) -> None:
     hw_sub = hw.add_subparsers(dest="hw_command", metavar="ACTION", required=True)
     sim = hw_sub.add_parser("sim", help="serve simulated modules on pseudo-terminals")
     sim.add_argument("--modules", required=True, help="comma-separated module ids")
-    sim.add_argument("--json", action="store_true", help="later status lines as JSON too")
+    sim.add_argument("--json", action="store_true", help="print only the JSON ports line")
     sim.add_argument("--tcp", action="store_true", help="also serve each module on TCP")
     sim.add_argument("--seed", type=int, default=0, help="noise and fault seed")
     sim.add_argument("--start-deg", metavar="A,B,..", help="six start SLG angles (deg)")
