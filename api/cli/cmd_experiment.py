@@ -50,7 +50,7 @@ def _plot(results: list[HelixResult], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6, 5))
     design = pose_to_vectors(results[0].goals_rad)[:, 2]
     phi, theta = _spherical_deg(design)
-    ax.plot(theta, phi, "o-", color="goldenrod", ms=3, label="design")
+    ax.plot(theta, phi, "o--", color="black", ms=3, lw=0.8, label="design")
     for result in results:
         phi, theta = _spherical_deg(result.actual_c)
         label = "six SLG motors" if result.redundant else "SLG_BC motor removed"
