@@ -49,6 +49,7 @@ class LinkStats:
 
     commands: int = 0
     retransmissions: int = 0
+    resyncs: int = 0
     stale_replies: int = 0
     events: list[Event] = field(default_factory=list)
     sent: deque[tuple[int, int]] = field(default_factory=lambda: deque(maxlen=10_000))
@@ -61,6 +62,7 @@ class _Pending:
     type: int
     sent_at: float
     attempts: int = 1
+    payload: bytes = b""
 
 
 class Link:
@@ -161,7 +163,9 @@ class Link:
             self._seq = (self._seq + 1) & 0xFF
             frame = Frame(seq=self._seq, type=int(message.TYPE), payload=message.pack())
             wire = b"\x00" + encode_frame(frame)
-            self._pending = _Pending(self._seq, wire, frame.type, self.clock.now())
+            self._pending = _Pending(
+                self._seq, wire, frame.type, self.clock.now(), payload=frame.payload
+            )
             self._replies.pop(self._seq, None)
             self._write(wire)
             self.stats.commands += 1
@@ -184,7 +188,12 @@ class Link:
                     self._check_reboot()
                     frame = self._replies.pop(seq, None)
                     if frame is not None:
-                        return self._reply(frame, pending)
+                        reply = self._reply(frame, pending)
+                        if self._is_stale(reply, pending):
+                            pending = self._resync(pending)
+                            seq = pending.seq
+                            continue
+                        return reply
                     wait = pending.sent_at + self.settings.ack_timeout_s - self.clock.now()
                     if wait <= 0:
                         self._retransmit(pending)
@@ -192,6 +201,29 @@ class Link:
                     self._receive(wait)
             finally:
                 self._pending = None
+
+    def _is_stale(self, reply: Message, pending: _Pending) -> bool:
+        stale = isinstance(reply, Nack) and reply.reason == NackReason.STALE_SEQ
+        return stale and pending.type != MsgType.OPEN and self.stats.resyncs < 1000
+
+    def _resync(self, pending: _Pending) -> _Pending:
+        """The device's window is ahead of us (a corrupted frame that passed the CRC,
+        or a host that lost count): it did not run the command. OPEN resets the
+        window; then the same command goes out again with a new seq."""
+        self.stats.resyncs += 1
+        self._pending = None
+        info = self.collect(self.send(Open()))
+        if not isinstance(info, Info):
+            raise ProtocolError(f"{self.name}: OPEN answered with {info!r}")
+        self._seq = (self._seq + 1) & 0xFF
+        frame = Frame(seq=self._seq, type=pending.type, payload=pending.payload)
+        wire = b"\x00" + encode_frame(frame)
+        self._pending = _Pending(
+            self._seq, wire, pending.type, self.clock.now(), payload=pending.payload
+        )
+        self._write(wire)
+        self.stats.sent.append((self._seq, pending.type))
+        return self._pending
 
     def abandon(self) -> None:
         """Forget an outstanding command whose owner gave up on it (after an error)."""

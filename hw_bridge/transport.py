@@ -9,9 +9,10 @@ over the very same protocol bytes. Serial exceptions become :class:`LinkError` h
 from __future__ import annotations
 
 import contextlib
+import select
 import threading
 import time
-from typing import Protocol
+from typing import Any, Protocol
 
 import serial
 
@@ -31,6 +32,8 @@ __all__ = [
 ]
 
 BAUDRATE = 250_000
+# What pyserial raises when the device disappears under an open port.
+_PORT_ERRORS = (serial.SerialException, OSError, ValueError, AttributeError, TypeError)
 
 
 class Clock(Protocol):
@@ -95,18 +98,23 @@ class SerialTransport:
         try:
             with self._write_lock:
                 self._port.write(data)
-        except (serial.SerialException, OSError, AttributeError, TypeError) as exc:
+        except _PORT_ERRORS as exc:
             raise LinkError(f"{self.name}: port vanished while writing: {exc}") from exc
 
     def read(self, timeout_s: float) -> bytes:
+        # Wait with select on the descriptor: setting pyserial's timeout would
+        # reconfigure the port (termios calls) on every read.
         try:
-            self._port.timeout = max(timeout_s, 0.0)
-            first = self._port.read(1)
-            if not first:
+            port: Any = self._port
+            fd = port.fileno() if hasattr(port, "fd") else port._socket
+            ready, _, _ = select.select([fd], [], [], max(timeout_s, 0.0))
+            if not ready:
                 return b""
-            waiting = self._port.in_waiting
-            return first + (self._port.read(waiting) if waiting else b"")
-        except (serial.SerialException, OSError, AttributeError, TypeError) as exc:
+            data = self._port.read(max(self._port.in_waiting, 1))
+            if not data and not hasattr(self._port, "fd"):
+                raise LinkError(f"{self.name}: the connection closed")
+            return bytes(data)
+        except _PORT_ERRORS as exc:
             raise LinkError(f"{self.name}: port vanished while reading: {exc}") from exc
 
     def close(self) -> None:

@@ -142,6 +142,7 @@ class SimServer:
         self.stop()
 
     def _run(self) -> None:
+        last_poll = self.now()
         while not self._stop.is_set():
             with self._lock:
                 readers = self._readers()
@@ -155,10 +156,15 @@ class SimServer:
                 time.sleep(TICK_S)
             with self._lock:
                 now = self.now()
+                # Bytes found after this thread was descheduled count as received just
+                # after the previous poll, as a real UART interrupt would have taken
+                # them: a busy host machine must not trip the simulated dead-man.
+                arrival = min(now, last_poll + TICK_S)
+                last_poll = now
                 for key in ready:
                     module = readers.get(key)
                     if module is not None and module.engine.module_id in self.modules:
-                        self._service_read(module, key, now)
+                        self._service_read(module, key, arrival)
                 for module in self.modules.values():
                     self._check_open(module, now)
                     self._write(module, module.engine.poll(now))
