@@ -86,12 +86,18 @@ def bench_control_loop(n: int = 6) -> None:
     clock = RealClock()
     try:
         clients = {mid: ModuleClient(open_link(port, expect_id=mid)) for mid, port in ports.items()}
-        for tick_s, label in ((0.0, "unthrottled"), (0.02, "at the 50 Hz tick")):
-            rates = [_loop_rate(clients, clock, tick_s, k) for k in range(RUNS)]
-            print(
-                f"control loop, {n} modules, {label}: median {statistics.median(rates):.1f} Hz"
-                f" (runs: {', '.join(f'{r:.1f}' for r in rates)}; target >= 50 Hz)"
-            )
+        results = [_loop_rate(clients, clock, 0.02, k) for k in range(RUNS)]
+        rates = [r for r, _ in results]
+        busy = [b * 1000 for _, b in results]
+        print(
+            f"control loop, {n} modules, 50 Hz tick: median {statistics.median(rates):.1f} Hz"
+            f" (runs: {', '.join(f'{r:.1f}' for r in rates)}; target >= 50 Hz)"
+        )
+        print(
+            f"  busy time per tick (6 reads, 6 HAPID decisions, 6 drives): median "
+            f"{statistics.median(busy):.2f} ms (runs: {', '.join(f'{b:.2f}' for b in busy)})"
+            f" -> up to {1000 / statistics.median(busy):.0f} Hz"
+        )
         for client in clients.values():
             client.all_off()
             client.link.close()
@@ -102,8 +108,9 @@ def bench_control_loop(n: int = 6) -> None:
 
 def _loop_rate(
     clients: dict[str, ModuleClient], clock: RealClock, tick_s: float, run_index: int
-) -> float:
-    """Ticks per second of HAPID on every module for LOOP_TICKS ticks."""
+) -> tuple[float, float]:
+    """Ticks per second of HAPID on every module for LOOP_TICKS ticks, and the
+    median busy time of a tick (s)."""
     goal = np.asarray(pose_to_slg(POSE_B if run_index % 2 == 0 else POSE_A))
     # goal tolerance 0: the runs never finish; the loop runs LOOP_TICKS ticks
     runs = {
@@ -117,7 +124,7 @@ def _loop_rate(
 
     with contextlib.suppress(StopRequested):
         run_loop(clients, runs, clock=clock, tick_s=tick_s, stats=stats, should_stop=enough)
-    return stats.rate_hz
+    return stats.rate_hz, statistics.median(stats.busy_s)
 
 
 if __name__ == "__main__":

@@ -41,6 +41,8 @@ class LoopStats:
     ticks: int = 0
     elapsed_s: float = 0.0
     commands: int = 0
+    busy_s: list[float] = field(default_factory=list)
+    """Per tick: the time from its start to its last reply (reads, decisions, drives)."""
     last_readings: dict[str, Reading] = field(default_factory=dict)
 
     @property
@@ -105,6 +107,7 @@ def run_loop(
     next_tick = start
     try:
         while True:
+            tick_start = clock.now()
             reason = should_stop()
             if reason is not None:
                 raise StopRequested(reason)
@@ -128,14 +131,15 @@ def run_loop(
                 raise errors[0]
             stats.commands += len(pending)
             stats.ticks += 1
+            stats.busy_s.append(clock.now() - tick_start)
             if all(run.done for run in runs.values()):
                 break
             # A fixed schedule, so sleep overshoot and an occasional slow tick do not
-            # lower the rate; more than 5 ticks behind, it restarts from now instead
+            # lower the rate; more than 10 ticks behind, it restarts from now instead
             # of bursting to catch up.
             next_tick += tick_s
             now = clock.now()
-            if next_tick < now - 5 * tick_s:
+            if next_tick < now - 10 * tick_s:
                 next_tick = now
             clock.sleep(next_tick - now)
     except BaseException:

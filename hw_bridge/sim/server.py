@@ -62,6 +62,7 @@ class SimServer:
         self._thread: threading.Thread | None = None
         self._t0 = time.monotonic()
         self.errors: list[str] = []
+        self.max_gap_s = 0.0  # longest time between two polls of the devices
 
     def now(self) -> float:
         """The device clock (s) shared by every hosted engine."""
@@ -160,6 +161,7 @@ class SimServer:
                 # after the previous poll, as a real UART interrupt would have taken
                 # them: a busy host machine must not trip the simulated dead-man.
                 arrival = min(now, last_poll + TICK_S)
+                self.max_gap_s = max(self.max_gap_s, now - last_poll)
                 last_poll = now
                 for key in ready:
                     module = readers.get(key)
