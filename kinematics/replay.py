@@ -189,11 +189,11 @@ class _Simulator:
     def check_start(self) -> Violation | None:
         times = np.zeros(1)
         slg = np.asarray(self.state.slg_rad)[None]
+        world = world_frames(self.state.topology, slg, geometry=self.geometry)
         found = self._waypoint_problems(
-            0.0, {m: slg[0, i] for i, m in enumerate(self.state.module_ids)}
+            0.0, {m: slg[0, i] for i, m in enumerate(self.state.module_ids)}, world.residual_rad[0]
         )
         found = None if found is None else (0, found[1])
-        world = world_frames(self.state.topology, slg, geometry=self.geometry)
         self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses))
         geo = self._geometry_checks(times, world.poses, slg, pending=())
         best = earliest([found, geo])
@@ -219,13 +219,9 @@ class _Simulator:
                 )
             )
         events = ConnectionEvents(index, self.state.topology, step, self.tol)
-        t_start = t_prev = min(self.t_free, t0)
-        samples = 0
-        for wp in step.waypoints:
-            found, n = self._segment(index, wp, t_prev, events.pending)
-            findings.append(found)
-            samples += n
-            t_prev = wp.t_s
+        t_start = min(self.t_free, t0)
+        motion, samples = self._motion(index, step, t_start, events.pending)
+        findings.append(None if motion is None else (0, motion))
         t_end = step.waypoints[-1].t_s
         if step.kind == "transition":
             new_state, changes, trace = events.apply(self.state, t_end, self.motion, self.geometry)
@@ -240,51 +236,97 @@ class _Simulator:
         best = _first_in_time(findings)
         return StepReport(index, step.kind, t_start, t_end, samples, best)
 
-    def _segment(
-        self, index: int, wp: Waypoint, t0: float, pending: tuple[Any, ...]
-    ) -> tuple[Found | None, int]:
-        """Move from the current state to ``wp`` between ``t0`` and ``wp.t_s``."""
+    def _motion(
+        self, index: int, step: PlanStep, t_start: float, pending: tuple[Any, ...]
+    ) -> tuple[Violation | None, int]:
+        """Move through the step's waypoints; the first violation and the sample count.
+
+        All segments of a step share one topology, so their samples are checked in one
+        batch. Order of findings: by segment; within a segment a waypoint whose angles
+        form no shape (or that names an unknown module) first, then the samples, then
+        the waypoint's other problems (at its time, the segment's end).
+        """
         topo = self.state.topology
-        start = np.asarray(self.state.slg_rad)
+        parts: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+        ranked: list[tuple[int, int, Violation]] = []  # (segment, rank, violation)
+        states = [np.asarray(self.state.slg_rad)]
+        listed_per_wp: list[dict[str, FloatArray]] = []
+        for k, wp in enumerate(step.waypoints):
+            target, listed, unknown = self._target(wp, states[-1])
+            if unknown is not None:
+                ranked.append((k, -1, unknown))
+            states.append(target)
+            listed_per_wp.append(listed)
+        all_slg = np.stack(states)  # (K + 1, N, 6)
+        fit, residual = self._fit(all_slg)
+        t_prev = t_start
+        for k, wp in enumerate(step.waypoints):
+            found = self._waypoint_problems(wp.t_s, listed_per_wp[k], residual[k + 1])
+            if found is not None:
+                ranked.append((k, -1 if found[0] < 0 else 1, found[1]))
+            parts.append(
+                self._sample(fit[k], fit[k + 1], all_slg[k], all_slg[k + 1], t_prev, wp.t_s)
+            )
+            t_prev = wp.t_s
+        self.state = self.state.with_joint_states(all_slg[-1])
+        times, poses, slg = (np.concatenate([p[j] for p in parts]) for j in range(3))
+        self.trace.append(TraceSegment(index, topo, times, poses))
+        geo = self._geometry_checks(times, poses, slg, pending)
+        if geo is not None:
+            ends = np.cumsum([len(p[0]) for p in parts])
+            ranked.append((int(np.searchsorted(ends, geo[0], side="right")), 0, geo[1]))
+        best = min(ranked, key=lambda r: (r[0], r[1]), default=None)
+        return (None if best is None else best[2]), len(times)
+
+    def _target(
+        self, wp: Waypoint, start: FloatArray
+    ) -> tuple[FloatArray, dict[str, FloatArray], Violation | None]:
+        """The joint states a waypoint asks for (rad), its listed modules, and the first
+        module it names that does not exist."""
+        topo = self.state.topology
         target = start.copy()
-        unknown: Found | None = None
         listed: dict[str, FloatArray] = {}
+        unknown: Violation | None = None
         for module, angles in wp.slg_deg.items():
             try:
                 i = topo.index_of(module)
             except StructureError:
-                unknown = unknown or (
-                    0,
-                    Violation(
-                        t_s=wp.t_s,
-                        constraint="unknown_module",
-                        module=module,
-                        detail="a waypoint names a module the configuration does not have",
-                    ),
+                unknown = unknown or Violation(
+                    t_s=wp.t_s,
+                    constraint="unknown_module",
+                    module=module,
+                    detail="a waypoint names a module the configuration does not have",
                 )
                 continue
             target[i] = deg_to_rad(np.asarray(angles, dtype=np.float64))
             listed[module] = target[i]
-        found = self._waypoint_problems(wp.t_s, listed)
-        times, poses, slg = self._sample(start, target, t0, wp.t_s)
-        self.trace.append(TraceSegment(index, topo, times, poses))
-        geo = self._geometry_checks(times, poses, slg, pending)
-        self.state = self.state.with_joint_states(target)
-        # A waypoint that is itself wrong (an angle out of range, six angles that form
-        # no shape) is the cause of whatever the motion into it does: report it.
-        if found is not None and found[0] >= 0:
-            found = (len(times) - 1, found[1])
-        best = found if found is not None and found[0] < 0 else earliest([geo, found])
-        return earliest([unknown, best]), len(times)
+        return target, listed, unknown
+
+    def _fit(self, slg: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Poses (..., N, 5) and RMS misfits (..., N) of joint states (..., N, 6), each
+        module relative to its input connector."""
+        topo = self.state.topology
+        poses = np.empty((*slg.shape[:-1], 5))
+        residual = np.empty(slg.shape[:-1])
+        for i, m in enumerate(topo.module_ids):
+            poses[..., i, :], residual[..., i] = slg_to_pose(
+                slg[..., i, :], topo.input_connector(m) or "D"
+            )
+        return poses, residual
 
     def _sample(
-        self, start: FloatArray, target: FloatArray, t0: float, t1: float
+        self,
+        p0: FloatArray,
+        p1: FloatArray,
+        start: FloatArray,
+        target: FloatArray,
+        t0: float,
+        t1: float,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Samples (S,), poses (S, N, 5) and SLG angles (S, N, 6) of one motion."""
+        """Samples (S,), poses (S, N, 5) and SLG angles (S, N, 6) of one motion from
+        poses ``p0`` (joint states ``start``) to ``p1`` (``target``), each (N, ...)."""
         topo = self.state.topology
         inputs = [topo.input_connector(m) or "D" for m in topo.module_ids]
-        p0 = np.stack([slg_to_pose(start[i], c)[0] for i, c in enumerate(inputs)])
-        p1 = np.stack([slg_to_pose(target[i], c)[0] for i, c in enumerate(inputs)])
         diff = p1 - p0
         diff[:, [2, 4]] = (diff[:, [2, 4]] + np.pi) % (2 * np.pi) - np.pi
         n = max(
@@ -302,7 +344,9 @@ class _Simulator:
         poses[:, unreached] = np.nan
         return np.linspace(t0, t1, n), poses, slg
 
-    def _waypoint_problems(self, t_s: float, listed: Mapping[str, FloatArray]) -> Found | None:
+    def _waypoint_problems(
+        self, t_s: float, listed: Mapping[str, FloatArray], residual: FloatArray
+    ) -> Found | None:
         """Listed angles out of range, or six angles that form no shape.
 
         The sample index of the finding is -1 when the angles form no shape: then the
@@ -312,8 +356,8 @@ class _Simulator:
         hi = self.limits.delta_max_rad + self.limits.tol_rad
         topo = self.state.topology
         for module, slg in listed.items():
-            _, residual = slg_to_pose(slg, topo.input_connector(module) or "D")
-            shapeless = float(residual) > self.tol.consistency_rad
+            misfit = float(residual[topo.index_of(module)])
+            shapeless = misfit > self.tol.consistency_rad
             k = int(np.argmax(np.maximum(lo - slg, slg - hi)))
             if not lo <= slg[k] <= hi:
                 limit = self.limits.delta_min_rad if slg[k] < lo else self.limits.delta_max_rad
@@ -332,7 +376,7 @@ class _Simulator:
                     t_s=t_s,
                     constraint="consistency",
                     module=module,
-                    measured=float(residual),
+                    measured=misfit,
                     limit=self.tol.consistency_rad,
                     unit="rad",
                     detail="the six SLG angles form no shape (RMS misfit of the least-squares fit)",
