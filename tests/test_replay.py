@@ -334,3 +334,25 @@ def test_simulator_geometry_agrees_with_the_assembly_kinematics() -> None:
         mine = world_frames_from_poses(seg.topology, seg.poses)
         assert np.allclose(mine.module_T, theirs.module_frames, atol=1e-9)
         assert np.allclose(mine.connector_T, theirs.connector_frames, atol=1e-9)
+
+
+def _rename(plan: Plan, names: dict[str, str]) -> Plan:
+    """The same plan with modules renamed everywhere (configurations, waypoints,
+    connector changes)."""
+    text = json.dumps(plan)
+    for old, new in names.items():
+        text = text.replace(f'"{old}"', f'"@{new}"')
+    return json.loads(text.replace('"@', '"'))  # type: ignore[no-any-return]
+
+
+@pytest.mark.parametrize("case", ["wrong deflection", "below the base", "too fast"])
+def test_verdict_does_not_depend_on_module_names(case: str) -> None:
+    names = {"M_P": "p", "M_R": "zz", "M_C": "a0"}
+    _, build, options, _, _ = next(c for c in CASES if c[0] == case)
+    plan = build()
+    v = run(plan, **options).first_violation
+    w = run(_rename(plan, names), **options).first_violation
+    assert v is not None and w is not None
+    assert (w.constraint, w.t_s, w.slg, w.connector) == (v.constraint, v.t_s, v.slg, v.connector)
+    assert w.module == names.get(v.module or "", v.module)
+    assert run(_rename(golden(), names)).ok
