@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from kinematics._types import FloatArray
-from kinematics.constraints import _arcs_cross, _tangent
+from kinematics.constraints import _FACE_EPS, _arcs_cross, _tangent
 
 __all__ = ["centre_mask", "pair_ws", "refine_cells", "sample_reach", "valid_one"]
 
@@ -58,7 +58,7 @@ def valid_one(
                 cy = t[a, 2] * t[b, 0] - t[a, 0] * t[b, 2]
                 cz = t[a, 0] * t[b, 1] - t[a, 1] * t[b, 0]
                 s = cx * v[p, 0] + cy * v[p, 1] + cz * v[p, 2]
-                if s == 0.0 or (prev != 0.0 and (s > 0.0) != (prev > 0.0)):
+                if abs(s) <= _FACE_EPS or (prev != 0.0 and (s > 0.0) != (prev > 0.0)):
                     return False
                 prev = s
     for (a, b), (c, d) in _OPPOSITE:  # noqa: SIM110 (a plain loop compiles in numba)

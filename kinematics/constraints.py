@@ -88,6 +88,10 @@ DEFAULT_LIMITS: Final = ConstraintLimits()
 
 # Bits of the violation mask, in CONSTRAINT_NAMES order.
 _EDGE, _CLEAR, _CROSS, _HAND = 1, 2, 4, 8
+#: Triple products this small put the centre on a face (a gap of exactly 180 deg, as
+#: when two connectors have opposite azimuths about a third): not strictly inside.
+#: Without it, rounding noise of about 1e-17 decided such poses either way.
+_FACE_EPS: Final = 1e-12
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
@@ -131,7 +135,7 @@ def _mask_one(v: FloatArray, cos_lo: float, cos_hi: float, cos_gap: float, centr
                 cy = t[a, 2] * t[b, 0] - t[a, 0] * t[b, 2]
                 cz = t[a, 0] * t[b, 1] - t[a, 1] * t[b, 0]
                 s = cx * v[p, 0] + cy * v[p, 1] + cz * v[p, 2]
-                if s == 0.0 or (prev != 0.0 and (s > 0.0) != (prev > 0.0)):
+                if abs(s) <= _FACE_EPS or (prev != 0.0 and (s > 0.0) != (prev > 0.0)):
                     bad = True
                 prev = s
         if bad:
@@ -270,7 +274,7 @@ def check_vectors_reference(
     if centre:
         ring_a, ring_b = np.array([0, 1, 2]), np.array([1, 2, 0])
         s = np.sum(np.cross(t[..., ring_a, :], t[..., ring_b, :]) * p_vec, axis=-1)
-        inside = np.all(s > 0, axis=-1) | np.all(s < 0, axis=-1)
+        inside = np.all(s > _FACE_EPS, axis=-1) | np.all(s < -_FACE_EPS, axis=-1)
         gap_bad |= ~inside
     clearance = np.any(gap_bad, axis=-1)
 
