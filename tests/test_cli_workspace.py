@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -136,3 +137,19 @@ def test_unparsable_flags_exit_2_without_a_traceback(args: list[str]) -> None:
     out = run(*args)
     assert out.returncode == 2
     assert "error: argument" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_result_does_not_depend_on_the_number_of_threads() -> None:
+    docs = []
+    for threads in ("1", "2"):
+        env = {**os.environ, "NUMBA_NUM_THREADS": threads}
+        out = subprocess.run(
+            [*MODUR, "--resolution", "5", "--no-centre-inside", "--json", "--seed", "4"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+        )
+        assert out.returncode == 0, out.stderr
+        docs.append(json.loads(out.stdout))
+    assert docs[0]["ws"] == docs[1]["ws"] and docs[0]["samples"] == docs[1]["samples"]

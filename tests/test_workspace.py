@@ -101,16 +101,22 @@ def test_default_continuum_value_is_36_4_percent() -> None:
 
 
 @pytest.mark.parametrize(
-    ("fix_a", "limits"),
-    [(None, ConstraintLimits()), (0.3, ConstraintLimits()), (None, NO_CENTRE), (1.0, NO_CENTRE)],
-    ids=["free", "A fixed", "free, no centre", "A fixed, no centre"],
+    ("fix_a", "limits", "refine"),
+    [
+        (None, ConstraintLimits(), True),
+        (0.3, ConstraintLimits(), True),
+        (None, NO_CENTRE, True),
+        (1.0, NO_CENTRE, True),
+        # uniform samples alone: only with the centre condition, without it they do
+        # not converge in reasonable time (docs/workspace.md)
+        (None, ConstraintLimits(), False),
+        (0.3, ConstraintLimits(), False),
+    ],
+    ids=["free", "A fixed", "free, no centre", "A fixed, no centre", "uniform", "uniform, A fixed"],
 )
-@pytest.mark.parametrize("refine", [True, False], ids=["refined", "uniform only"])
 def test_result_does_not_depend_on_the_seed(
     fix_a: float | None, limits: ConstraintLimits, refine: bool
 ) -> None:
-    if not refine and not limits.require_centre_inside:
-        pytest.skip("uniform samples alone converge too slowly without the centre condition")
     ws = [
         workspace("C", fix_a_rad=fix_a, limits=limits, resolution_rad=R5, seed=s, refine=refine).ws
         for s in range(4)
