@@ -12,9 +12,15 @@ Two estimators, chosen by what is free:
   the plane DOA that handedness gives them), checked against all four constraints,
   and the cell of the reached connector of every valid pose is marked. A cell counts
   once any valid pose puts the connector in it, so the estimate grows towards its
-  limit from below. Convergence rule: start with ``initial_samples`` and double the
-  sample count (adding as many new samples as already drawn) until one doubling adds
-  less than ``tolerance`` (a fraction of the sphere), or ``max_samples`` is reached
+  limit from below. After each batch, unless ``refine`` is off, the reached set grows
+  into neighbouring cells: proposals start from the pose that reached a neighbour,
+  move the connector into the new cell and perturb the free parameters slightly;
+  a valid one marks the cell. Thin parts of the workspace that uniform samples find
+  only after billions of draws are filled in a fraction of a second, and every cell
+  counted still has a valid pose inside it. Convergence rule: start with
+  ``initial_samples`` and double the uniform samples (adding as many new samples as
+  already drawn, refining after each batch) until one doubling adds less than
+  ``tolerance`` (a fraction of the sphere), or ``max_samples`` would be exceeded
   (``converged`` is then False).
 * **cell-centre** (A and the other connector both fixed): deterministic, each cell
   counts if the pose with the reached connector at the cell centre is valid.
@@ -22,16 +28,16 @@ Two estimators, chosen by what is free:
 Connector B with C fixed is the mirror image of C with B fixed (theta -> -theta).
 
 >>> import math
->>> r = workspace("C", fix_a_rad=0.0, fix_other_rad=(0.0, math.radians(270)),
+>>> r = workspace("C", fix_a_rad=0.0, fix_other_rad=(0.0, math.radians(240)),
 ...               resolution_rad=math.radians(5))
->>> r.method, round(r.ws, 4)
-('cell-centre', 0.0739)
+>>> r.method, round(r.ws, 4)  # C on phi in [0, 90], theta in [60, 180] deg
+('cell-centre', 0.1667)
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Final, Literal
 
 import numpy as np
@@ -39,7 +45,9 @@ import numpy.typing as npt
 
 from kinematics import _workspace_kernels as kernels
 from kinematics._types import BoolArray, FloatArray
+from kinematics._workspace_sampler import Sampler
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
+from kinematics.sphere_grid import SphereGrid
 from topology.errors import InputError
 
 __all__ = [
@@ -60,61 +68,7 @@ DEFAULT_RESOLUTION_RAD: Final = math.radians(2.0)
 #: Largest gain (fraction of the sphere) from the last doubling at convergence: 0.1 pp.
 DEFAULT_TOLERANCE: Final = 1e-3
 _ROW: Final = {"B": 1, "C": 2}
-_CHUNK: Final = 1 << 20
 _TWO_PI: Final = 2.0 * math.pi
-
-
-@dataclass(frozen=True)
-class SphereGrid:
-    """Latitude-longitude cells of equal angular size on the unit sphere.
-
-    Row ``i`` spans latitudes ``[-pi/2 + i res, -pi/2 + (i+1) res]``, column ``j``
-    longitudes ``[j res, (j+1) res]``; ``resolution_rad`` divides pi.
-    """
-
-    resolution_rad: float
-    n_lat: int = field(init=False)
-    n_lon: int = field(init=False)
-
-    def __post_init__(self) -> None:
-        res = self.resolution_rad
-        n = round(math.pi / res) if math.isfinite(res) and res > 0 else 0
-        if n < 2 or abs(n * res - math.pi) > 1e-9:
-            raise InputError(
-                f"grid resolution {math.degrees(res):g} deg: must divide 180 deg into "
-                "at least 2 rows"
-            )
-        object.__setattr__(self, "n_lat", n)
-        object.__setattr__(self, "n_lon", 2 * n)
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (self.n_lat, self.n_lon)
-
-    @property
-    def lat_centres_rad(self) -> FloatArray:
-        """(n_lat,) latitudes of the cell centres."""
-        i = np.arange(self.n_lat, dtype=np.float64)
-        lat: FloatArray = -0.5 * math.pi + (i + 0.5) * self.resolution_rad
-        return lat
-
-    @property
-    def lon_centres_rad(self) -> FloatArray:
-        """(n_lon,) longitudes of the cell centres, in [0, 2 pi)."""
-        lon: FloatArray = (np.arange(self.n_lon, dtype=np.float64) + 0.5) * self.resolution_rad
-        return lon
-
-    @property
-    def cell_area(self) -> FloatArray:
-        """(n_lat,) area of one cell of each row as a fraction of the sphere."""
-        edges = -0.5 * math.pi + np.arange(self.n_lat + 1) * self.resolution_rad
-        area: FloatArray = np.diff(np.sin(edges)) * self.resolution_rad / (4.0 * math.pi)
-        return area
-
-    def area_of(self, mask: npt.ArrayLike) -> float:
-        """Fraction of the sphere covered by the cells where ``mask`` (n_lat, n_lon) holds."""
-        m = np.asarray(mask, dtype=bool)
-        return float(np.sum(m * self.cell_area[:, None]))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -255,9 +209,8 @@ def workspace(
         initial_samples = min(1 << max(14, math.ceil(math.log2(cells * 128))), max_samples)
     if not 1 <= initial_samples <= max_samples:
         raise InputError(f"need 1 <= initial_samples {initial_samples} <= max_samples")
-    sampler = _Sampler(
-        connector, grid, limits, _sampling_box(connector, fix_a_rad, fix_other, limits), seed
-    )
+    box = _sampling_box(connector, fix_a_rad, fix_other, limits)
+    sampler = Sampler(_ROW[connector], grid, limits, box, seed)
     history: list[tuple[int, float]] = []
     target = initial_samples
     while True:
@@ -287,104 +240,6 @@ def workspace(
         fix_other_rad=fix_other,
         limits=limits,
     )
-
-
-#: Step sizes of the refinement proposals, cycled: 11.5 deg down to 0.36 deg.
-_SIGMA: Final[FloatArray] = 0.2 * 0.5 ** (np.arange(32, dtype=np.float64) % 6)
-_NEIGHBOURS: Final = tuple((di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if di or dj)
-
-
-class _Sampler:
-    """The state of one sampled measurement: reached cells and their witness poses."""
-
-    def __init__(
-        self,
-        connector: Connector,
-        grid: SphereGrid,
-        limits: ConstraintLimits,
-        box: tuple[FloatArray, FloatArray],
-        seed: int,
-    ) -> None:
-        self.grid, self.row = grid, _ROW[connector]
-        self.lo, self.span = box
-        self.kargs = limits.kernel_args()
-        self.rng = np.random.default_rng(seed)
-        cells = grid.n_lat * grid.n_lon
-        self.flat = np.zeros(cells, dtype=bool)
-        self.witness = np.zeros((cells, 5))
-        self.drawn = self.valid = self.checked = 0
-
-    @property
-    def reached(self) -> BoolArray:
-        return self.flat.reshape(self.grid.shape)
-
-    def draw_until(self, target: int) -> None:
-        """Uniform samples until ``target`` have been drawn in all."""
-        g = self.grid
-        while self.drawn < target:
-            n = min(_CHUNK, target - self.drawn)
-            self.valid += kernels.sample_reach(
-                self.rng.random((n, 5)),
-                self.lo,
-                self.span,
-                self.row,
-                g.n_lat,
-                g.n_lon,
-                1.0 / g.resolution_rad,
-                *self.kargs,
-                self.flat,
-                self.witness,
-            )
-            self.drawn += n
-            self.checked += n
-
-    def refine(self) -> None:
-        """Grow into frontier cells, pass after pass, until a pass reaches none."""
-        g = self.grid
-        for _ in range(g.n_lat + g.n_lon):
-            cells, neighbours = _frontier(self.reached)
-            if not len(cells):
-                return
-            u = self.rng.random((len(cells), len(_SIGMA), 6))
-            found, params, tries = kernels.refine_cells(
-                cells,
-                neighbours,
-                self.witness,
-                u,
-                _SIGMA,
-                self.lo,
-                self.span,
-                self.row,
-                g.n_lat,
-                g.n_lon,
-                g.resolution_rad,
-                *self.kargs,
-            )
-            self.checked += tries
-            if not found.any():
-                return
-            self.flat[cells[found]] = True
-            self.witness[cells[found]] = params[found]
-
-
-def _frontier(reached: BoolArray) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """Unreached cells with a reached 8-neighbour (longitude wraps), and those neighbours.
-
-    Returns the flat cell indices (F,) and their reached neighbours (F, 8), -1 padded.
-    """
-    n_lat, n_lon = reached.shape
-    i, j = np.indices(reached.shape)
-    index = np.full((n_lat, n_lon, 8), -1, dtype=np.int64)
-    for k, (di, dj) in enumerate(_NEIGHBOURS):
-        ii, jj = i + di, (j + dj) % n_lon
-        inside = (ii >= 0) & (ii < n_lat)
-        ii = np.clip(ii, 0, n_lat - 1)
-        ok = inside & reached[ii, jj]
-        index[..., k] = np.where(ok, ii * n_lon + jj, -1)
-    frontier = ~reached & np.any(index >= 0, axis=-1)
-    cells = np.flatnonzero(frontier).astype(np.int64)
-    neighbours = -np.sort(-index[frontier], axis=-1)  # valid indices first, -1 last
-    return cells, np.ascontiguousarray(neighbours)
 
 
 def _centre_workspace(
@@ -444,11 +299,16 @@ def pair_workspace(
 
     Returns:
         (NA, NB) fractions of the sphere.
+
+    Raises:
+        InputError: a connector other than B or C, a position that is not finite.
     """
     if connector not in _ROW:
         raise InputError(f"connector {connector!r}: must be 'B' or 'C'")
     a = np.ascontiguousarray(phi_a_rad, dtype=np.float64).reshape(-1)
     other = np.asarray(other_rad, dtype=np.float64).reshape(-1, 2)
+    if not (np.isfinite(a).all() and np.isfinite(other).all()):
+        raise InputError("pair_workspace: positions of A and the other connector must be finite")
     result: FloatArray = kernels.pair_ws(
         a,
         np.ascontiguousarray(np.sin(other[:, 0])),

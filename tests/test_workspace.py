@@ -12,10 +12,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from kinematics._workspace_sampler import Sampler
 from kinematics.constraints import ConstraintLimits, valid_poses
 from kinematics.workspace import (
     SphereGrid,
-    _Sampler,
     _sampling_box,
     connector_band,
     pair_workspace,
@@ -139,7 +139,7 @@ def test_convergence_is_reported() -> None:
 @pytest.mark.parametrize("limits", [ConstraintLimits(), NO_CENTRE], ids=["centre", "no centre"])
 def test_every_reached_cell_is_backed_by_a_valid_pose_in_it(limits: ConstraintLimits) -> None:
     grid = SphereGrid(math.radians(4))
-    sampler = _Sampler("C", grid, limits, _sampling_box("C", None, None, limits), 7)
+    sampler = Sampler(2, grid, limits, _sampling_box("C", None, None, limits), 7)
     sampler.draw_until(1 << 17)
     sampler.refine()
     cells = np.flatnonzero(sampler.flat)
