@@ -27,9 +27,19 @@ def _command_modules() -> list[ModuleType]:
         cmd_replay,
         cmd_topology,
         cmd_validate,
+        cmd_workspace,
     )
 
-    return [cmd_pose, cmd_validate, cmd_fk, cmd_topology, cmd_replay, cmd_preview, cmd_demo]
+    return [
+        cmd_pose,
+        cmd_validate,
+        cmd_fk,
+        cmd_topology,
+        cmd_workspace,
+        cmd_replay,
+        cmd_preview,
+        cmd_demo,
+    ]
 
 
 def build_parser() -> argparse.ArgumentParser:
