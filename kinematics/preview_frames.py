@@ -36,6 +36,8 @@ class PlanFrames:
     """(F,) frame times."""
     steps: tuple[int, ...]
     """(F,) the plan step each frame belongs to (-1: the start)."""
+    phases: tuple[str, ...]
+    """(F,) what happens: ``start``, ``motion``, ``connect`` or ``release``."""
     centres_mm: FloatArray
     """(F, N, 3) module centres (NaN for a module hanging from no dock)."""
     connectors_mm: FloatArray
@@ -80,6 +82,7 @@ class PlanFrames:
             "modules": list(self.module_ids),
             "times": np.round(self.times_s, 4).tolist(),
             "steps": list(self.steps),
+            "phases": list(self.phases),
             "centres": rounded(self.centres_mm),
             "connectors": rounded(self.connectors_mm),
             "topologies": topologies,
@@ -90,7 +93,8 @@ class PlanFrames:
         if report is not None:
             out["ok"] = report.ok
             out["events"] = [
-                {"t": v.t_s, "step": i, "text": v.summary()} for i, v in _violations(report)
+                {"t": v.t_s, "step": i, "text": v.summary(), "module": index.get(v.module or "")}
+                for i, v in _violations(report)
             ]
         return out
 
@@ -172,6 +176,7 @@ def _frames(
         module_ids,
         np.array([p[0] for p in picks]),
         tuple(trace[p[1]].step for p in picks),
+        tuple(trace[p[1]].phase for p in picks),
         centres,
         connectors,
         tuple(topologies),

@@ -194,7 +194,7 @@ class _Simulator:
             0.0, {m: slg[0, i] for i, m in enumerate(self.state.module_ids)}, world.residual_rad[0]
         )
         found = None if found is None else (0, found[1])
-        self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses))
+        self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses, "start"))
         geo = self._geometry_checks(times, world.poses, slg, pending=())
         best = earliest([found, geo])
         return None if best is None else best[1]

@@ -82,7 +82,7 @@ class ConnectionEvents:
         if self.connect is not None and self.step.connect is not None:
             state, problem = self._make(state, t_s, self.step.connect, geometry)
             found.append(None if problem is None else (0, problem))
-            trace.append(_static(self.index, state, t_s, t_release, geometry))
+            trace.append(_static(self.index, state, t_s, t_release, geometry, "connect"))
         if self.release is not None and self.step.release is not None:
             state, problem = self._release(state, t_release, self.step.release)
             found.append(None if problem is None else (0, problem))
@@ -100,7 +100,7 @@ class ConnectionEvents:
                     ),
                 )
             )
-        trace.append(_static(self.index, state, t_release, t_done, geometry))
+        trace.append(_static(self.index, state, t_release, t_done, geometry, "release"))
         return state, found, trace
 
     def _make(
@@ -238,8 +238,13 @@ class ConnectionEvents:
 
 
 def _static(
-    index: int, state: Configuration, t0: float, t1: float, geometry: ModuleGeometry
+    index: int,
+    state: Configuration,
+    t0: float,
+    t1: float,
+    geometry: ModuleGeometry,
+    phase: str,
 ) -> TraceSegment:
     slg = np.repeat(np.asarray(state.slg_rad)[None], 2, axis=0)
     world = world_frames(state.topology, slg, geometry=geometry)
-    return TraceSegment(index, state.topology, np.array([t0, t1]), world.poses)
+    return TraceSegment(index, state.topology, np.array([t0, t1]), world.poses, phase)

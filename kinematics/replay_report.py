@@ -185,6 +185,8 @@ class TraceSegment:
     """(S,) sample times."""
     poses: FloatArray
     """(S, N, 5) pose parameters relative to each module's input on ``topology``."""
+    phase: str = "motion"
+    """``"start"``, ``"motion"``, ``"connect"`` (hooks thrust and lock) or ``"release"``."""
 
 
 @dataclass(frozen=True)

@@ -124,3 +124,9 @@ def test_preview_of_a_violated_plan_shows_the_violation(tmp_path: Path) -> None:
     html.write_text(render_html(plan_frames(report).to_json(report)), encoding="utf-8")
     dom = _chromium(f"{html.as_uri()}#t=1", tmp_path / "profile", "--dump-dom").stdout.decode()
     assert "replay: violated" in dom and "slg_rate" in dom
+    assert 'data-status="drawn"' in dom
+    # the module at fault is ringed in red from the violation's time on
+    shot = _shot(html, "t=1", tmp_path, "bad")[100:-70]  # below the text
+    red = np.all(np.abs(shot - (0xB0, 0x00, 0x20)) < 30, axis=-1).sum()
+    before = _shot(html, "t=0", tmp_path, "before")[100:-70]
+    assert red > 300 + np.all(np.abs(before - (0xB0, 0x00, 0x20)) < 30, axis=-1).sum()
