@@ -25,19 +25,18 @@ from topology.errors import PathPlanningError
 
 __all__ = ["PLANNERS", "path_length", "plan_motion"]
 
-#: OMPL geometric planners selectable by name.
+#: OMPL geometric planners selectable by name. Left out: PRM and PRMstar (their roadmap
+#: thread calls the Python validity checker while the planning thread holds the
+#: interpreter: PRM was seen never to return), FMT and BFMT (a fixed sample budget
+#: that fails in these 10-20 D spaces; BFMT also overruns its time limit).
 PLANNERS: Final = (
     "RRTConnect",
     "RRT",
     "RRTstar",
-    "PRM",
-    "PRMstar",
     "KPIECE1",
     "BKPIECE1",
     "LBKPIECE1",
     "BITstar",
-    "FMT",
-    "BFMT",
 )
 
 

@@ -19,9 +19,9 @@ __all__ = ["build_parser", "main"]
 def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
-    from api.cli import cmd_pose
+    from api.cli import cmd_plan, cmd_pose
 
-    return [cmd_pose]
+    return [cmd_pose, cmd_plan]
 
 
 def build_parser() -> argparse.ArgumentParser:
