@@ -22,6 +22,7 @@ def _command_modules() -> list[ModuleType]:
     from api.cli import (
         cmd_demo,
         cmd_fk,
+        cmd_plan,
         cmd_pose,
         cmd_preview,
         cmd_replay,
@@ -36,6 +37,7 @@ def _command_modules() -> list[ModuleType]:
         cmd_fk,
         cmd_topology,
         cmd_workspace,
+        cmd_plan,
         cmd_replay,
         cmd_preview,
         cmd_demo,
