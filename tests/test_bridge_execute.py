@@ -145,3 +145,18 @@ def test_helix_tracks_within_one_degree_and_worse_without_redundancy() -> None:
     reduced = run_helix(redundant=False)
     assert full.rmse_actual_deg < 1.0
     assert reduced.rmse_actual_deg > full.rmse_actual_deg
+
+
+def test_the_planners_paper_transition_plan_executes() -> None:
+    # The plan document the planner's tests use (tests/data), not one made for the bridge.
+    doc = json.loads((Path(__file__).parent / "data" / "paper_transition_plan.json").read_text())
+    executor, _, _ = _virtual(doc)
+    result = executor.run()
+    assert result.status == ExecutionStatus.SUCCEEDED, result.error
+    assert result.steps_done == len(doc["steps"])
+    events = [e.event for e in result.journal]
+    assert (
+        events.count("connected")
+        == events.count("released")
+        == sum(1 for s in doc["steps"] if s["kind"] == "transition")
+    )

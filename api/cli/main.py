@@ -20,16 +20,34 @@ def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
     from api.cli import (
+        cmd_demo,
         cmd_execute,
         cmd_experiment,
         cmd_fk,
         cmd_hw,
+        cmd_plan,
         cmd_pose,
+        cmd_preview,
+        cmd_replay,
         cmd_topology,
         cmd_validate,
+        cmd_workspace,
     )
 
-    return [cmd_pose, cmd_validate, cmd_fk, cmd_topology, cmd_hw, cmd_execute, cmd_experiment]
+    return [
+        cmd_pose,
+        cmd_validate,
+        cmd_fk,
+        cmd_topology,
+        cmd_workspace,
+        cmd_plan,
+        cmd_replay,
+        cmd_preview,
+        cmd_demo,
+        cmd_hw,
+        cmd_execute,
+        cmd_experiment,
+    ]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,169 @@
+"""Inverse kinematics as bounded nonlinear least squares, with several seeded starts.
+
+The caller states the problem as a *batched* residual ``r(Q) -> (B, m)`` for states
+``Q`` of shape (B, d): the Jacobian comes from forward differences evaluated in one
+batch of ``d + 1`` states (a single forward-kinematics call), and
+``scipy.optimize.least_squares`` (trust-region reflective, within the bounds) does
+the rest. Constraints enter the residual as penalties on their margins; ``accept``
+decides, with the exact predicates, whether a solution counts.
+
+The first start is the given state (the solution nearest the current joint state is
+found first); the others perturb it with growing, seeded noise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import least_squares
+
+from kinematics._types import FloatArray
+from planner.budget import Budget, RunStats
+
+__all__ = ["IkOptions", "IkOutcome", "solve_ik"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class IkOptions:
+    """Effort of one inverse-kinematics call.
+
+    Attributes:
+        starts: number of starts (the first is the given state).
+        max_nfev: residual evaluations per start.
+        spread_rad: standard deviation of the last start's perturbation; the others
+            grow linearly up to it.
+        fd_step: forward-difference step of the Jacobian, in rad.
+        give_up_after: starts after which a hopeless problem is abandoned ...
+        give_up_score: ... when the best ``score`` so far is still above this.
+    """
+
+    starts: int = 6
+    max_nfev: int = 40
+    spread_rad: float = 0.6
+    fd_step: float = 1e-6
+    give_up_after: int = 3
+    give_up_score: float = 15.0
+
+
+@dataclass(frozen=True)
+class IkOutcome:
+    """The accepted solution (or None), and the best state seen by ``score``."""
+
+    q: FloatArray | None
+    best_q: FloatArray
+    best_score: float
+
+
+class _Stop(Exception):
+    """The budget ran out inside the optimiser."""
+
+
+def solve_ik(
+    residual: Callable[[FloatArray], FloatArray],
+    q0: npt.ArrayLike,
+    *,
+    lower: npt.ArrayLike,
+    upper: npt.ArrayLike,
+    accept: Callable[[FloatArray], bool],
+    rng: np.random.Generator,
+    score: Callable[[FloatArray], float] | None = None,
+    options: IkOptions = IkOptions(),
+    budget: Budget | None = None,
+    stats: RunStats | None = None,
+) -> IkOutcome:
+    """Minimise ``|r(q)|^2`` from several starts until ``accept`` takes a solution.
+
+    Args:
+        residual: batched residual (B, d) -> (B, m).
+        q0: (d,) the first start (clipped into the bounds).
+        lower, upper: (d,) bounds.
+        accept: the exact test of a candidate solution.
+        rng: the source of the perturbed starts.
+        score: how far a solution is from the target (smaller is better; default the
+            residual norm); decides ``best_q`` and giving up.
+        options: the effort.
+        budget, stats: the run's deadline and counters (one IK call is counted).
+
+    Raises:
+        PlanningTimeout, PlanningCancelled: from ``budget``, checked between starts and
+            at every residual evaluation.
+    """
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    start = np.clip(np.asarray(q0, dtype=np.float64), lo, hi)
+    stats = stats if stats is not None else RunStats()
+    with stats.timing("ik"):
+        try:
+            return _multistart(residual, start, (lo, hi), accept, score, rng, options, budget)
+        except _Stop:
+            pass
+    assert budget is not None
+    budget.check()
+    raise AssertionError("unreachable")  # pragma: no cover - check() raised
+
+
+def _multistart(
+    residual: Callable[[FloatArray], FloatArray],
+    start: FloatArray,
+    box: tuple[FloatArray, FloatArray],
+    accept: Callable[[FloatArray], bool],
+    score: Callable[[FloatArray], float] | None,
+    rng: np.random.Generator,
+    options: IkOptions,
+    budget: Budget | None,
+) -> IkOutcome:
+    lo, hi = box
+    d = len(start)
+    eye = np.eye(d) * options.fd_step
+    last: dict[bytes, FloatArray] = {}
+
+    def value(q: FloatArray) -> FloatArray:
+        k = q.tobytes()
+        if k not in last:
+            if budget is not None and budget.expired():
+                raise _Stop
+            last.clear()
+            last[k] = residual(q[None])[0]
+        return last[k]
+
+    def jacobian(q: FloatArray) -> FloatArray:
+        r0 = value(q)
+        r = residual(q + eye)
+        jac: FloatArray = ((r - r0) / options.fd_step).T
+        return jac
+
+    def scored(q: FloatArray) -> float:
+        return score(q) if score is not None else float(np.linalg.norm(value(q)))
+
+    best_q, best = start, math.inf
+    hi_safe = np.maximum(hi, lo + 1e-12)
+    for s in range(options.starts):
+        if budget is not None:
+            budget.check()
+        if s >= options.give_up_after and best > options.give_up_score:
+            break
+        if s == 0:
+            x0 = start
+        else:
+            scale = options.spread_rad * s / max(1, options.starts - 1)
+            x0 = np.clip(start + rng.normal(0.0, scale, d), lo, hi)
+        result = least_squares(
+            value,
+            x0,
+            jac=jacobian,
+            bounds=(lo, hi_safe),
+            method="trf",
+            max_nfev=options.max_nfev,
+            x_scale=1.0,
+        )
+        q = np.clip(result.x, lo, hi)
+        if accept(q):
+            return IkOutcome(q, q, scored(q))
+        sc = scored(q)
+        if sc < best:
+            best_q, best = q, sc
+    return IkOutcome(None, best_q, best)
