@@ -1,0 +1,85 @@
+/* Numbers of the MODUR bridge protocol, version 1 (docs/protocol.md, sections 2, 4, 7). */
+#ifndef MODUR_PROTOCOL_H
+#define MODUR_PROTOCOL_H
+
+#define PROTO_VERSION 1u
+
+#define BODY_MIN 5u        /* version, seq, type, CRC */
+#define BODY_MAX 64u
+#define PAYLOAD_MAX 59u
+#define ENCODED_MAX 65u    /* COBS of a 64-byte body; the 0x00 delimiter comes after */
+
+#define SLG_COUNT 6u
+#define CONNECTOR_COUNT 4u
+#define MOTOR_COUNT 10u
+#define MAX_DRIVE_MS 2000u
+#define MAX_CONNECTOR_PHASE_MS 5000u
+#define MAX_ID_LENGTH 16u
+#define REVERSAL_DEAD_TIME_MS 20u
+#define DEADMAN_MS 250u
+
+enum msg_type {
+    MSG_OPEN = 0x01,
+    MSG_PING = 0x02,
+    MSG_READ_STATE = 0x03,
+    MSG_CLEAR_FAULTS = 0x04,
+    MSG_SET_ID = 0x05,
+    MSG_STOP = 0x10,
+    MSG_DRIVE = 0x11,
+    MSG_CONNECTOR = 0x12,
+    MSG_ACK = 0x80,
+    MSG_NACK = 0x81,
+    MSG_HELLO = 0x82,
+    MSG_INFO = 0x83,
+    MSG_STATE = 0x84,
+    MSG_EVENT = 0x85,
+};
+
+enum nack_reason {
+    NACK_NONE = 0x00, /* not a reason: the command is valid */
+    NACK_UNKNOWN_TYPE = 0x01,
+    NACK_BAD_LENGTH = 0x02,
+    NACK_BAD_VALUE = 0x03,
+    NACK_FAULT_LATCHED = 0x04,
+    NACK_STALE_SEQ = 0x05,
+    NACK_VERSION = 0x06,
+    NACK_NO_MOTOR = 0x07,
+    NACK_BUSY = 0x08,
+};
+
+enum fault_bits {
+    FAULT_DEADMAN = 0x0001,
+    FAULT_ESTOP = 0x0002,
+    FAULT_DEFINED = 0x0003,
+};
+
+enum direction { DIR_OFF = 0, DIR_EXTEND = 1, DIR_CONTRACT = 2 };
+
+enum connector_action { CONN_ABORT = 0, CONN_LOCK = 1, CONN_RELEASE = 2 };
+
+enum connector_phase {
+    PHASE_IDLE = 0,
+    PHASE_THRUST = 1,
+    PHASE_ROTATE = 2,
+    PHASE_HOLD = 3,
+    PHASE_RELEASING = 4,
+    PHASE_LOCKED = 5,
+    PHASE_RELEASED = 6,
+    PHASE_ABORTED = 7,
+};
+
+enum sensor_status {
+    SENSOR_STATUS_OK = 0,
+    SENSOR_STATUS_MUX_NACK = 1,
+    SENSOR_STATUS_SENSOR_NACK = 2,
+    SENSOR_STATUS_NO_MAGNET = 3,
+    SENSOR_STATUS_MAGNET_WEAK = 4,
+    SENSOR_STATUS_MAGNET_STRONG = 5,
+    SENSOR_STATUS_NOT_FITTED = 6,
+};
+
+enum event_code { EVENT_DEADMAN_TRIPPED = 0x01 };
+
+#define RAW_INVALID 0xFFFFu
+
+#endif

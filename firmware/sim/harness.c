@@ -1,0 +1,264 @@
+/* The simulated module around the real firmware image: simavr's ATmega2560 at 16 MHz,
+ * UART0 on a pseudo-terminal (uart_pty), the relay pins driving the module model of
+ * docs/simulated-device.md, and the TWI bus with a TCA9548A and six AS5600.
+ *
+ * Usage: modur-fw-sim --elf FILE [--module-id ID] [--speed X] [--seed N]
+ *          [--start-deg a,b,c,d,e,f] [--locked MASK] [--removed MASK]
+ *          [--boot-delay-ms N] [--no-reset-on-open]
+ *
+ * stdout carries JSON lines only (simavr's own notes go to stderr):
+ *   {"event":"ready","pty":"/dev/pts/N",...}   once, first
+ *   {"event":"relays","t_ns":..,"on":..,"reverse":..,"last_rx_ns":..}  on every change
+ *   {"event":"reset","t_ns":..,"cause":..}     the chip was reset (DTR or watchdog)
+ *   {"event":"state",...}                      in answer to "state"
+ * stdin takes one command a line (knobs.c): state, quit, and the fault knobs.
+ * Simulated time runs at --speed times the wall clock (1 = real time, 0 = unpaced).
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <math.h>
+#include <poll.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/inotify.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "avr_eeprom.h"
+#include "avr_ioport.h"
+#include "avr_uart.h"
+#include "sim_avr.h"
+#include "sim_elf.h"
+
+#include "harness.h"
+
+harness_t H;
+
+#define MCUSR_ADDR 0x54 /* data-space address of MCUSR on the ATmega2560 */
+
+uint64_t harness_now_ns(void) { return H.avr->cycle * 1000ull / (F_CPU_HZ / 1000000ull); }
+
+static uint64_t wall_ns(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (uint64_t)t.tv_sec * 1000000000ull + (uint64_t)t.tv_nsec;
+}
+
+static void emit_relays(void)
+{
+    fprintf(H.events,
+            "{\"event\":\"relays\",\"t_ns\":%llu,\"on\":%u,\"reverse\":%u,\"last_rx_ns\":%llu}\n",
+            (unsigned long long)harness_now_ns(), H.motors_on, H.motors_reverse,
+            (unsigned long long)(H.last_rx_cycle * 1000ull / (F_CPU_HZ / 1000000ull)));
+    fflush(H.events);
+}
+
+/* Relay r of the map is energised when its pin is an output at the active level. */
+static void update_relays(void)
+{
+    uint16_t on = 0, reverse = 0;
+    uint8_t energised[CM_RELAY_COUNT];
+    for (int r = 0; r < CM_RELAY_COUNT; r++) {
+        avr_ioport_state_t st;
+        avr_ioctl(H.avr, AVR_IOCTL_IOPORT_GETSTATE(RELAY[r].port), &st);
+        int out = (st.ddr >> RELAY[r].bit) & 1u, level = (st.port >> RELAY[r].bit) & 1u;
+        energised[r] = out && (RELAY[r].active_low ? !level : level);
+    }
+    for (int i = 0; i < MODEL_MOTORS; i++) {
+        uint8_t fwd = energised[2 * i], rev = energised[2 * i + 1];
+        /* Both SPDT relays energised put both motor terminals on the supply: no drive. */
+        if (fwd != rev) {
+            on |= (uint16_t)(1u << i);
+            if (rev)
+                reverse |= (uint16_t)(1u << i);
+        }
+    }
+    if (on == H.motors_on && reverse == H.motors_reverse)
+        return;
+    H.motors_on = on;
+    H.motors_reverse = reverse;
+    module_model_set_relays(&H.model, on, reverse);
+    emit_relays();
+}
+
+static void on_port_change(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq, (void)value, (void)param;
+    update_relays();
+}
+
+static void on_uart_rx(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq, (void)value, (void)param;
+    H.last_rx_cycle = H.avr->cycle;
+    H.rx_bytes++;
+}
+
+static avr_cycle_count_t on_model_tick(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)avr, (void)param;
+    module_model_tick(&H.model);
+    return when + (avr_cycle_count_t)(F_CPU_HZ * MODEL_TICK_S);
+}
+
+static uint16_t bus_angle(void *ctx, int ch) { return module_model_sensor_raw(ctx, ch); }
+
+/* simavr's default sleep callback usleeps; pacing keeps time instead. */
+static void sleep_none(avr_t *avr, avr_cycle_count_t how_long) { (void)avr, (void)how_long; }
+
+static void write_eeprom_id(const char *module_id)
+{
+    /* docs/protocol.md, SET_ID: 'M', '1', length, id. */
+    uint8_t image[3 + 16];
+    size_t n = strlen(module_id);
+    image[0] = 0x4D, image[1] = 0x31, image[2] = (uint8_t)n;
+    memcpy(image + 3, module_id, n);
+    avr_eeprom_desc_t d = {.ee = image, .offset = 0, .size = (uint32_t)(3 + n)};
+    avr_ioctl(H.avr, AVR_IOCTL_EEPROM_SET, &d);
+}
+
+static void watch_registers(void)
+{
+    char seen[8] = {0};
+    for (int r = 0; r < CM_RELAY_COUNT; r++) {
+        char port = RELAY[r].port;
+        avr_irq_register_notify(
+            avr_io_getirq(H.avr, AVR_IOCTL_IOPORT_GETIRQ(port), RELAY[r].bit), on_port_change, NULL);
+        if (!strchr(seen, port) && strlen(seen) < sizeof seen - 1) {
+            seen[strlen(seen)] = port;
+            avr_irq_register_notify(
+                avr_io_getirq(H.avr, AVR_IOCTL_IOPORT_GETIRQ(port), IOPORT_IRQ_DIRECTION_ALL),
+                on_port_change, NULL);
+        }
+    }
+    avr_irq_register_notify(avr_io_getirq(H.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT),
+                            on_uart_rx, NULL);
+}
+
+void harness_reset(uint8_t cause, const char *why)
+{
+    avr_reset(H.avr);
+    H.avr->data[MCUSR_ADDR] = cause;
+    fprintf(H.events, "{\"event\":\"reset\",\"t_ns\":%llu,\"cause\":%u,\"why\":\"%s\"}\n",
+            (unsigned long long)harness_now_ns(), cause, why);
+    fflush(H.events);
+    update_relays();
+}
+
+/* The host opening the port toggles DTR, which resets a real Mega; its bootloader
+ * then runs before the image, and bytes sent meanwhile are lost. */
+static void check_port_opened(uint64_t *t0_wall)
+{
+    char buf[4096];
+    if (H.inotify_fd < 0 || read(H.inotify_fd, buf, sizeof buf) <= 0)
+        return;
+    harness_reset(0x02, "dtr");
+    if (H.boot_delay_ms > 0) {
+        struct timespec d = {H.boot_delay_ms / 1000, (long)(H.boot_delay_ms % 1000) * 1000000L};
+        nanosleep(&d, NULL);
+        *t0_wall += (uint64_t)H.boot_delay_ms * 1000000ull; /* the chip did not run */
+    }
+    __sync_synchronize();
+    H.pty.pty.in.read = H.pty.pty.in.write; /* drop what arrived while booting */
+}
+
+static void pace(uint64_t t0_wall)
+{
+    if (H.speed <= 0)
+        return;
+    uint64_t sim = harness_now_ns();
+    uint64_t wall = (uint64_t)((double)(wall_ns() - t0_wall) * H.speed);
+    if (sim > wall + 200000ull) {
+        uint64_t ahead = (uint64_t)((double)(sim - wall) / H.speed);
+        struct timespec d = {(time_t)(ahead / 1000000000ull), (long)(ahead % 1000000000ull)};
+        nanosleep(&d, NULL);
+    }
+}
+
+static void on_signal(int sig) { (void)sig, H.stop = 1; }
+
+static int start(const harness_args_t *a)
+{
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(a->elf, &fw) != 0) {
+        fprintf(stderr, "modur-fw-sim: cannot read %s\n", a->elf);
+        return -1;
+    }
+    H.avr = avr_make_mcu_by_name("atmega2560");
+    if (!H.avr)
+        return -1;
+    avr_init(H.avr);
+    H.avr->frequency = (uint32_t)F_CPU_HZ;
+    avr_load_firmware(H.avr, &fw);
+    H.avr->sleep = sleep_none;
+    H.avr->data[MCUSR_ADDR] = 0x01; /* simavr leaves PORF clear at power-on */
+    if (a->module_id[0])
+        write_eeprom_id(a->module_id);
+
+    model_params_t params;
+    module_model_default_params(&params);
+    /* A motor the channel map marks unfitted leaves its SLG free. */
+    uint16_t removed = (uint16_t)(a->removed | (~CM_MOTOR_MASK & 0x3Fu));
+    module_model_init(&H.model, &params, a->have_start ? a->start_rad : NULL, a->locked, removed,
+                      a->seed);
+    twi_bus_attach(&H.bus, H.avr, bus_angle, &H.model);
+    watch_registers();
+    avr_cycle_timer_register(H.avr, (avr_cycle_count_t)(F_CPU_HZ * MODEL_TICK_S), on_model_tick,
+                             NULL);
+    uart_pty_init(H.avr, &H.pty);
+    uart_pty_connect(&H.pty, '0');
+
+    H.inotify_fd = -1;
+    if (a->reset_on_open) {
+        H.inotify_fd = inotify_init1(IN_NONBLOCK | IN_CLOEXEC);
+        if (H.inotify_fd >= 0 && inotify_add_watch(H.inotify_fd, H.pty.pty.slavename, IN_OPEN) < 0)
+            fprintf(stderr, "modur-fw-sim: cannot watch %s: %s\n", H.pty.pty.slavename,
+                    strerror(errno));
+    }
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    harness_args_t args;
+    if (harness_parse_args(argc, argv, &args) != 0)
+        return 2;
+    /* JSON events keep the real stdout; simavr's printf notes go to stderr. */
+    H.events = fdopen(dup(1), "w");
+    dup2(2, 1);
+    H.speed = args.speed;
+    H.boot_delay_ms = args.boot_delay_ms;
+    if (start(&args) != 0)
+        return 1;
+    signal(SIGTERM, on_signal);
+    signal(SIGINT, on_signal);
+    signal(SIGPIPE, SIG_IGN);
+    fprintf(H.events,
+            "{\"event\":\"ready\",\"pty\":\"%s\",\"module_id\":\"%s\",\"pid\":%d,\"t_ns\":0}\n",
+            H.pty.pty.slavename, args.module_id, (int)getpid());
+    fflush(H.events);
+
+    uint64_t t0 = wall_ns();
+    avr_cycle_count_t next_check = 0;
+    while (!H.stop) {
+        int state = avr_run(H.avr);
+        if (state == cpu_Done || state == cpu_Crashed) {
+            fprintf(stderr, "modur-fw-sim: the core stopped (state %d)\n", state);
+            break;
+        }
+        knobs_after_step();
+        /* Every 100 us of simulated time: keep pace, look at stdin and the port. */
+        if (H.avr->cycle >= next_check) {
+            next_check = H.avr->cycle + F_CPU_HZ / 10000u;
+            pace(t0);
+            knobs_poll_stdin();
+            check_port_opened(&t0);
+        }
+    }
+    uart_pty_stop(&H.pty);
+    return 0;
+}

@@ -1,0 +1,48 @@
+#include "sensors.h"
+
+#include "channel_map.h"
+#include "protocol.h"
+#include "twi.h"
+
+/* AS5600 registers: STATUS (0x0B) is followed by RAW ANGLE high and low (0x0C,
+ * 0x0D), so one three-byte read gets the magnet state and the angle together. */
+#define AS5600_STATUS 0x0Bu
+#define STATUS_MH 0x08u
+#define STATUS_ML 0x10u
+#define STATUS_MD 0x20u
+
+#define X_MUXCH(k, ch, addr) (ch),
+#define X_ADDR(k, ch, addr) (addr),
+static const uint8_t mux_channel[SLG_COUNT] = {CM_SENSORS(X_MUXCH)};
+static const uint8_t sensor_addr[SLG_COUNT] = {CM_SENSORS(X_ADDR)};
+
+static uint8_t read_one(uint8_t k, uint16_t *raw)
+{
+    uint8_t select = (uint8_t)(1u << mux_channel[k]);
+    if (twi_write(CM_MUX_ADDR, &select, 1) != TWI_OK)
+        return SENSOR_STATUS_MUX_NACK;
+    uint8_t b[3];
+    if (twi_read_reg(sensor_addr[k], AS5600_STATUS, b, 3) != TWI_OK)
+        return SENSOR_STATUS_SENSOR_NACK;
+    if (!(b[0] & STATUS_MD))
+        return SENSOR_STATUS_NO_MAGNET;
+    if (b[0] & STATUS_ML)
+        return SENSOR_STATUS_MAGNET_WEAK;
+    if (b[0] & STATUS_MH)
+        return SENSOR_STATUS_MAGNET_STRONG;
+    *raw = (uint16_t)(((uint16_t)(b[1] & 0x0Fu) << 8) | b[2]);
+    return SENSOR_STATUS_OK;
+}
+
+void sensors_read_all(uint8_t status[], uint16_t raw[])
+{
+    for (uint8_t k = 0; k < SLG_COUNT; k++) {
+        raw[k] = RAW_INVALID;
+        status[k] = (CM_SENSOR_MASK & (1u << k)) ? read_one(k, &raw[k])
+                                                  : SENSOR_STATUS_NOT_FITTED;
+        if (status[k] != SENSOR_STATUS_OK)
+            raw[k] = RAW_INVALID;
+    }
+    uint8_t none = 0;
+    (void)twi_write(CM_MUX_ADDR, &none, 1);
+}
