@@ -38,7 +38,10 @@ harness_t H;
 
 #define MCUSR_ADDR 0x54 /* data-space address of MCUSR on the ATmega2560 */
 
-uint64_t harness_now_ns(void) { return H.avr->cycle * 1000ull / (F_CPU_HZ / 1000000ull); }
+/* simavr may restart its cycle count at a reset; harness time runs on across resets. */
+static uint64_t now_cycles(void) { return H.cycle_base + H.avr->cycle; }
+
+uint64_t harness_now_ns(void) { return now_cycles() * 1000ull / (F_CPU_HZ / 1000000ull); }
 
 static uint64_t wall_ns(void)
 {
@@ -93,15 +96,21 @@ static void on_port_change(struct avr_irq_t *irq, uint32_t value, void *param)
 static void on_uart_rx(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq, (void)value, (void)param;
-    H.last_rx_cycle = H.avr->cycle;
+    H.last_rx_cycle = now_cycles();
     H.rx_bytes++;
 }
 
-static avr_cycle_count_t on_model_tick(avr_t *avr, avr_cycle_count_t when, void *param)
+#define TICK_CYCLES ((uint64_t)(F_CPU_HZ * MODEL_TICK_S))
+
+/* The model ticks on harness time, not on a simavr cycle timer: a reset cancels
+ * those, and the robot does not stop moving because its controller rebooted. */
+static void model_ticks_due(void)
 {
-    (void)avr, (void)param;
-    module_model_tick(&H.model);
-    return when + (avr_cycle_count_t)(F_CPU_HZ * MODEL_TICK_S);
+    while (now_cycles() >= H.next_tick) {
+        module_model_tick(&H.model);
+        H.ticks++;
+        H.next_tick += TICK_CYCLES;
+    }
 }
 
 static uint16_t bus_angle(void *ctx, int ch) { return module_model_sensor_raw(ctx, ch); }
@@ -207,8 +216,7 @@ static int start(const harness_args_t *a)
                       a->seed);
     twi_bus_attach(&H.bus, H.avr, bus_angle, &H.model);
     watch_registers();
-    avr_cycle_timer_register(H.avr, (avr_cycle_count_t)(F_CPU_HZ * MODEL_TICK_S), on_model_tick,
-                             NULL);
+    H.next_tick = TICK_CYCLES;
     uart_pty_init(H.avr, &H.pty);
     uart_pty_connect(&H.pty, '0');
 
@@ -243,17 +251,22 @@ int main(int argc, char **argv)
     fflush(H.events);
 
     uint64_t t0 = wall_ns();
-    avr_cycle_count_t next_check = 0;
+    uint64_t next_check = 0;
+    avr_cycle_count_t last_cycle = 0;
     while (!H.stop) {
         int state = avr_run(H.avr);
         if (state == cpu_Done || state == cpu_Crashed) {
             fprintf(stderr, "modur-fw-sim: the core stopped (state %d)\n", state);
             break;
         }
+        if (H.avr->cycle < last_cycle)
+            H.cycle_base += last_cycle; /* a reset restarted the count */
+        last_cycle = H.avr->cycle;
         knobs_after_step();
+        model_ticks_due();
         /* Every 100 us of simulated time: keep pace, look at stdin and the port. */
-        if (H.avr->cycle >= next_check) {
-            next_check = H.avr->cycle + F_CPU_HZ / 10000u;
+        if (now_cycles() >= next_check) {
+            next_check = now_cycles() + F_CPU_HZ / 10000u;
             pace(t0);
             knobs_poll_stdin();
             check_port_opened(&t0);

@@ -43,6 +43,8 @@ typedef struct {
     twi_bus_t bus;
     module_model_t model;
     uint16_t motors_on, motors_reverse;
+    uint64_t ticks, next_tick; /* model ticks done; harness cycle of the next */
+    uint64_t cycle_base; /* cycles before the last restart of simavr's count */
     uint64_t last_rx_cycle, rx_bytes;
     double speed;
     long boot_delay_ms;
