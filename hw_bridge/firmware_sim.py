@@ -152,7 +152,7 @@ class FirmwareDevice:
                     if predicate(event):
                         return event
                 left = deadline - time.monotonic()
-                if left <= 0 or not self.running and not self._reader.is_alive():
+                if left <= 0 or (not self.running and not self._reader.is_alive()):
                     return None
                 self._cond.wait(left)
 
@@ -220,7 +220,7 @@ def start_firmware_device(
     locked: Sequence[int] = (),
     speed: float = 1.0,
     seed: int = 0,
-    boot_delay_ms: int = 50,
+    boot_delay_ms: int = 100,
     reset_on_open: bool = True,
     build: FirmwareBuild | None = None,
 ) -> FirmwareDevice:
@@ -233,7 +233,9 @@ def start_firmware_device(
         locked: connectors (0..3 = A..D) whose hook starts locked.
         speed: simulated time per wall-clock time (1 = real time; 0 = unpaced).
         seed: the sensor noise generator's seed.
-        boot_delay_ms: the bootloader's time after a DTR reset (port opened).
+        boot_delay_ms: the bootloader's time after a DTR reset (port opened); a real
+            Mega's takes about 1.5 s. Shorter than about 50 ms, HELLO can arrive before
+            the host's open has flushed its input on a loaded machine.
         reset_on_open: reset the chip whenever the host opens the port, like a Mega.
         build: a build from :func:`build_firmware` (default: the default map's).
 

@@ -272,6 +272,8 @@ int main(int argc, char **argv)
             check_port_opened(&t0);
         }
     }
-    uart_pty_stop(&H.pty);
+    /* No uart_pty_stop: its thread can sit in a blocking read of the pty; the
+     * process exit ends it and closes the pty. */
+    fflush(H.events);
     return 0;
 }

@@ -44,6 +44,11 @@ void device_init(uint32_t now_ms)
     memset(&D, 0, sizeof D);
     D.last_valid_ms = now_ms;
     ident_load(&D.id);
+    /* A reset can cut a frame short on the wire (and the bootloader talks too): a
+     * leading delimiter ends whatever the host's receiver holds, so HELLO is not
+     * glued to it and lost (docs/protocol.md, section 2, allows the extra 0x00). */
+    static const uint8_t delimiter = 0;
+    uart_write(&delimiter, 1);
     send_unsolicited(MSG_HELLO, hello_payload());
 }
 

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 # Arduino Mega 2560 digital pin -> (port letter, bit), from the board's schematic.
+# fmt: off
 MEGA_PINS: dict[int, tuple[str, int]] = {
     0: ("E", 0), 1: ("E", 1), 2: ("E", 4), 3: ("E", 5), 4: ("G", 5), 5: ("E", 3),
     6: ("H", 3), 7: ("H", 4), 8: ("H", 5), 9: ("H", 6), 10: ("B", 4), 11: ("B", 5),
@@ -27,6 +28,7 @@ MEGA_PINS: dict[int, tuple[str, int]] = {
     46: ("L", 3), 47: ("L", 2), 48: ("L", 1), 49: ("L", 0), 50: ("B", 3), 51: ("B", 2),
     52: ("B", 1), 53: ("B", 0),
 }
+# fmt: on
 SLG_ORDER = ["AB", "AC", "AD", "BC", "BD", "CD"]
 MOTOR_COUNT = 10
 RESERVED_PINS = {0, 1, 20, 21}  # UART0 (the host link) and the I2C bus

@@ -1,0 +1,310 @@
+"""The real firmware image in simavr, driven by the host bridge over a pseudo-terminal.
+
+Each test starts the harness (``firmware/sim``) on the AVR image built from
+``firmware/``, opens its port with the bridge's own transport and link, and checks
+what the protocol promises. Times measured on the device side are simulated time
+from the harness's events (nanoseconds), so they do not depend on the host's load.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hw_bridge.codes import ConnectorPhase, Fault, NackReason, ResetCause, SensorStatus
+from hw_bridge.firmware_sim import FirmwareBuild, FirmwareDevice, build_firmware
+from hw_bridge.firmware_sim import start_firmware_device as start
+from hw_bridge.framing import Frame, FrameDecoder, encode_frame
+from hw_bridge.link import Link
+from hw_bridge.messages import (
+    Ack,
+    ClearFaults,
+    ConnectorAction,
+    ConnectorCommand,
+    Direction,
+    Drive,
+    Event,
+    Hello,
+    Info,
+    Nack,
+    Open,
+    Ping,
+    ReadState,
+    State,
+    Stop,
+    decode_message,
+)
+from hw_bridge.transport import SerialTransport
+from topology.errors import DeviceRebooted
+
+pytestmark = pytest.mark.firmware
+
+VECTORS: dict[str, Any] = json.loads(
+    (Path(__file__).resolve().parents[1] / "docs" / "protocol_vectors.json").read_text()
+)
+OFF = (Direction.OFF, 0)
+LSB_DEG = 360.0 / 4096.0
+
+
+@pytest.fixture(scope="module")
+def build() -> FirmwareBuild:
+    if shutil.which("avr-gcc") is None and not os.environ.get("CI"):
+        pytest.skip("AVR toolchain not installed (scripts/bootstrap --system)")
+    return build_firmware()
+
+
+@pytest.fixture
+def device(build: FirmwareBuild) -> Iterator[FirmwareDevice]:
+    dev = start("m7", build=build)
+    yield dev
+    dev.close()
+
+
+@pytest.fixture
+def link(device: FirmwareDevice) -> Iterator[Link]:
+    lk = Link(SerialTransport(device.port), expect_id="m7")
+    lk.open()
+    yield lk
+    lk.close()
+
+
+class RawPort:
+    """The port without a Link: exact bytes out, decoded frames in."""
+
+    def __init__(self, device: FirmwareDevice) -> None:
+        self.transport = SerialTransport(device.port)
+        self.decoder = FrameDecoder()
+        # Opening resets the chip; its HELLO follows the boot delay. On a loaded
+        # machine the HELLO can land before pyserial's open flushes the input, which
+        # is why the host's session start does not depend on it either.
+        for hello in self.frames(0.5, want=1):
+            assert isinstance(decode_message(hello), Hello)
+
+    def send(self, wire: bytes) -> None:
+        self.transport.write(wire)
+
+    def frames(self, timeout_s: float, *, want: int | None = None) -> list[Frame]:
+        got: list[Frame] = []
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and (want is None or len(got) < want):
+            data = self.transport.read(0.02)
+            got += self.decoder.feed(data) if data else []
+        return got
+
+    def command(self, seq: int, message: Any) -> Frame:
+        """Send one command and return the frame that answers it (same seq, not
+        unsolicited: a late HELLO or an EVENT is skipped, as the host's link does)."""
+        self.send(encode_frame(Frame(seq=seq, type=int(message.TYPE), payload=message.pack())))
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            for frame in self.frames(0.05):
+                if frame.seq == seq and frame.type not in (0x82, 0x85):
+                    return frame
+        raise AssertionError(f"no reply to {message!r} (seq {seq})")
+
+
+def keep_alive(link: Link, seconds: float) -> None:
+    """Ping every 50 ms (the protocol asks for 100 ms; half leaves room on a busy host)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        time.sleep(0.05)
+        link.request(Ping())
+
+
+def drive(slg: int, direction: Direction, ms: int) -> Drive:
+    return Drive(tuple((direction, ms) if i == slg else OFF for i in range(6)))
+
+
+def expected_raw(deg: float, slg: int) -> float:
+    offset = 40.0 + (0.8, -0.5, 0.3, -0.9, 0.6, -0.2)[slg]
+    return (deg - offset) / LSB_DEG
+
+
+def test_hello_on_port_open_then_session(device: FirmwareDevice, link: Link) -> None:
+    assert link.hello is not None
+    assert link.hello.module_id == "m7"
+    assert link.hello.reset_cause == ResetCause.EXTERNAL  # opening the port is a DTR reset
+    assert link.hello.motor_mask == 0x3FF
+    assert link.hello.firmware == (1, 0, 0)
+    assert isinstance(link.request(Ping()), Ack)
+
+
+def test_read_state_reports_the_model_angles(device: FirmwareDevice, link: Link) -> None:
+    state = link.request(ReadState())
+    assert isinstance(state, State)
+    model = device.state()
+    for k, reading in enumerate(state.sensors):
+        assert reading.status == SensorStatus.OK
+        assert abs(reading.raw - expected_raw(model["drive_deg"][k], k)) < 5  # 1 LSB noise
+    assert state.motors_on == 0 and state.faults == Fault.NONE
+    assert state.phases == (ConnectorPhase.IDLE,) * 4
+
+
+def test_drive_runs_for_its_duration_and_moves_the_slg(device: FirmwareDevice, link: Link) -> None:
+    before = device.state()["drive_deg"][1]
+    assert isinstance(link.request(drive(1, Direction.CONTRACT, 300)), Ack)
+    keep_alive(link, 0.45)
+    on, off = device.relay_events()[:2]
+    assert on["on"] == 0b10 and on["reverse"] == 0b10
+    assert on["t_ns"] - on["last_rx_ns"] < 5e6  # relays close within 5 ms of the frame
+    assert off["on"] == 0
+    assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 300) < 3
+    moved = before - device.state()["drive_deg"][1]
+    assert abs(moved - 3.0) < 0.1  # 10 deg/s for 0.3 s
+
+
+def test_duplicate_is_answered_again_but_not_executed(device: FirmwareDevice) -> None:
+    port = RawPort(device)
+    assert decode_message(port.command(40, Open())) is not None
+    lock = ConnectorCommand(connector=1, action=ConnectorAction.LOCK, t1_ms=200)
+    wire = encode_frame(Frame(seq=41, type=int(lock.TYPE), payload=lock.pack()))
+    port.send(wire)
+    port.send(wire)  # a retransmission: executed a second time it would be BUSY
+    first, second = port.frames(0.5, want=2)
+    assert first == second and isinstance(decode_message(first), Ack)
+    stale = decode_message(port.command(30, Ping()))
+    assert isinstance(stale, Nack) and stale.reason == NackReason.STALE_SEQ
+    busy = decode_message(port.command(42, lock))
+    assert isinstance(busy, Nack) and busy.reason == NackReason.BUSY
+
+
+def test_deadman_opens_relays_within_250_ms_and_latches(device: FirmwareDevice, link: Link) -> None:
+    link.request(drive(0, Direction.EXTEND, 2000))
+    link.request(Ping())  # the host's last word
+    time.sleep(0.45)
+    off = device.relay_events()[-1]
+    assert off["on"] == 0
+    delay_ms = (off["t_ns"] - off["last_rx_ns"]) / 1e6
+    assert 249.0 <= delay_ms <= 252.0
+    refused = link.request(drive(0, Direction.EXTEND, 100))
+    assert [e.code for e in link.stats.events] == [1]  # EVENT(DEADMAN_TRIPPED)
+    assert isinstance(refused, Nack) and refused.reason == NackReason.FAULT_LATCHED
+    assert isinstance(link.request(drive(0, Direction.OFF, 0)), Ack)  # all-off still works
+    cleared = link.request(ClearFaults(Fault.DEADMAN))
+    assert isinstance(cleared, Ack) and cleared.faults == Fault.NONE
+    assert isinstance(link.request(drive(0, Direction.EXTEND, 50)), Ack)
+
+
+def test_deadman_stays_quiet_for_a_device_nobody_talks_to(device: FirmwareDevice) -> None:
+    time.sleep(0.35)
+    port = RawPort(device)  # opening resets; nothing was armed before
+    reply = decode_message(port.command(1, Ping()))
+    assert isinstance(reply, Ack) and reply.faults == Fault.NONE
+
+
+def test_garbage_and_corrupted_frames_get_no_reply(device: FirmwareDevice) -> None:
+    port = RawPort(device)
+    port.command(8, Open())
+    stream = VECTORS["stream"]
+    port.send(bytes.fromhex(stream["wire_hex"]))
+    replies = port.frames(0.3, want=2)
+    assert [(f.seq, f.type) for f in replies] == [(20, 0x80), (21, 0x84)]
+    for case in VECTORS["invalid"]:
+        # Window at 8 and no latched fault whatever the host's pace: the vectors' seqs
+        # 9.. are then new and their replies carry faults = 0.
+        port.command(7, Open())
+        port.command(8, ClearFaults(Fault.DEADMAN | Fault.ESTOP))
+        port.send(bytes.fromhex(case["wire_hex"]))
+        # The dead-man may trip meanwhile (broken frames do not feed it): not a reply.
+        got = [f for f in port.frames(0.1) if f.type != 0x85]
+        want = [] if case["reply"] is None else [bytes.fromhex(case["reply"]["wire_hex"])]
+        assert [encode_frame(f) for f in got] == want, case["name"]
+
+
+def test_corrupted_frames_do_not_feed_the_deadman(device: FirmwareDevice) -> None:
+    port = RawPort(device)
+    port.command(1, Open())
+    good = encode_frame(Frame(seq=2, type=0x02, payload=b""))
+    bad = good[:3] + bytes([good[3] ^ 0x01]) + good[4:]
+    for _ in range(6):  # 0.3 s of broken pings
+        port.send(bad)
+        time.sleep(0.05)
+    (event,) = port.frames(0.2, want=1)
+    message = decode_message(event)
+    assert isinstance(message, Event) and message.faults == Fault.DEADMAN
+
+
+def test_sensor_failures_are_reported_per_channel(device: FirmwareDevice, link: Link) -> None:
+    device.knob("sensor_fail 2:2")
+    device.knob("sensor_fail 4:3")
+    device.knob("sensor_fail 5:4")
+    state = link.request(ReadState())
+    assert isinstance(state, State)
+    status = [s.status for s in state.sensors]
+    assert status == [0, 0, SensorStatus.SENSOR_NACK, 0, SensorStatus.NO_MAGNET, 5 - 1]
+    assert [s.raw == 0xFFFF for s in state.sensors] == [False, False, True, False, True, True]
+    device.knob("mux off")  # nothing answers on the bus at all
+    state = link.request(ReadState())
+    assert isinstance(state, State)
+    assert all(s.status == SensorStatus.MUX_NACK and s.raw == 0xFFFF for s in state.sensors)
+
+
+def test_a_stuck_sensor_reads_ok_but_frozen(device: FirmwareDevice, link: Link) -> None:
+    device.knob("stuck 3")
+    link.request(drive(3, Direction.EXTEND, 400))
+    keep_alive(link, 0.5)
+    state = link.request(ReadState())
+    assert isinstance(state, State)
+    model = device.state()["drive_deg"]
+    assert abs(state.sensors[3].raw - expected_raw(109.4712, 3)) < 5  # not the 4 deg it moved
+    assert abs(model[3] - 113.4712) < 0.1
+
+
+def test_connector_lock_runs_its_phases_and_locks_the_hook(
+    device: FirmwareDevice, link: Link
+) -> None:
+    lock = ConnectorCommand(connector=2, action=ConnectorAction.LOCK, t1_ms=500, t2_ms=400)
+    lock = ConnectorCommand(2, ConnectorAction.LOCK, t1_ms=500, t2_ms=400, t3_ms=300)
+    link.request(lock)
+    phases = []
+    for _ in range(16):
+        time.sleep(0.09)
+        state = link.request(ReadState())
+        assert isinstance(state, State)
+        phases.append(state.phases[2])
+    seen = [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
+    assert seen == [ConnectorPhase.THRUST, ConnectorPhase.ROTATE, ConnectorPhase.HOLD,
+                    ConnectorPhase.LOCKED]  # fmt: skip
+    assert device.state()["hooks"][2] == pytest.approx(1.0)
+    on, off = [e for e in device.relay_events() if e["on"] & (1 << 8) or e["on"] == 0][:2]
+    assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 1200) < 3
+
+
+def test_stop_opens_everything_and_latches_estop(device: FirmwareDevice, link: Link) -> None:
+    link.request(drive(5, Direction.EXTEND, 1500))
+    link.request(ConnectorCommand(0, ConnectorAction.RELEASE, t1_ms=800))
+    reply = link.request(Stop())
+    assert isinstance(reply, Ack) and reply.faults == Fault.ESTOP
+    state = link.request(ReadState())
+    assert isinstance(state, State)
+    assert state.motors_on == 0 and state.phases[0] == ConnectorPhase.ABORTED
+    assert device.relay_events()[-1]["on"] == 0
+
+
+def test_watchdog_resets_a_hung_loop(device: FirmwareDevice, link: Link) -> None:
+    link.request(drive(2, Direction.EXTEND, 1000))
+    start_ns = device.state()["t_ns"]
+    device.knob("hang")
+    with pytest.raises(DeviceRebooted):
+        for _ in range(10):
+            time.sleep(0.05)
+            link.request(Ping())
+    reset = device.wait_for(lambda e: e.get("event") == "reset" and e["cause"] == 8, timeout_s=1)
+    assert reset is not None and (reset["t_ns"] - start_ns) / 1e6 < 100  # WDTO_60MS
+    assert device.relay_events()[-1]["on"] == 0  # pins released by the reset
+    hello = link.open()
+    assert isinstance(hello, Info | Hello)
+
+
+def test_info_answers_open_with_any_seq(device: FirmwareDevice) -> None:
+    port = RawPort(device)
+    for seq in (200, 3):  # a window reset backwards
+        info = decode_message(port.command(seq, Open()))
+        assert isinstance(info, Info) and info.module_id == "m7"
