@@ -33,11 +33,13 @@ SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr simavrparts 2>/dev/null || \
 SIMAVR_LIBS := -lsimavrparts -lsimavr -lelf -lpthread -lutil -lm
 HOST_CFLAGS := -O2 -std=gnu11 -Wall -Wextra -Werror -Icodec -I$(BUILD)/gen
 
-.PHONY: all size clean
+.PHONY: all size clean FORCE
 all: $(BUILD)/modur-fw.elf $(BUILD)/modur-fw.hex $(BUILD)/modur-fw-sim $(BUILD)/libmodur_fw_codec.so
 
-$(GEN): $(CHANNEL_MAP) tools/gen_channel_map.py
-	$(PYTHON) tools/gen_channel_map.py $(CHANNEL_MAP) $@
+# Generated on every run (cheap) but rewritten only when its text changes: a
+# different CHANNEL_MAP for the same BUILD directory is then never missed.
+$(GEN): FORCE
+	@$(PYTHON) tools/gen_channel_map.py $(CHANNEL_MAP) $@
 
 $(BUILD)/modur-fw.elf: $(FW_SRC) $(HEADERS)
 	@mkdir -p $(@D)

@@ -31,7 +31,7 @@ from typing import Any
 
 from topology.errors import InputError, LinkError
 
-from .channel_map import DEFAULT_CHANNEL_MAP_PATH
+from .channel_map import DEFAULT_CHANNEL_MAP_PATH, load_channel_map
 
 __all__ = [
     "FIRMWARE_DIR",
@@ -59,20 +59,34 @@ class FirmwareBuild:
     codec_library: Path
 
 
+def _variant_map(channel_map: Path, unfitted: frozenset[int], out: Path) -> Path:
+    """A copy of ``channel_map`` with the given motors marked absent, in ``out``."""
+    cmap = load_channel_map(channel_map).with_unfitted(*sorted(unfitted))
+    path = out / "channel_map.json"
+    text = json.dumps(cmap.model_dump(mode="json"), indent=2) + "\n"
+    if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        path.write_text(text, encoding="utf-8")  # unchanged text keeps make's timestamps
+    return path
+
+
 def build_firmware(
     *,
     channel_map: Path | None = None,
+    unfitted: Sequence[int] = (),
     build_dir: Path | None = None,
     firmware_dir: Path = FIRMWARE_DIR,
 ) -> FirmwareBuild:
     """Build (or bring up to date) the image, the harness and the host codec.
 
     Runs ``make`` in ``firmware_dir``; a lock file serialises concurrent builds.
-    ``channel_map`` (default: the host's default map) is compiled into the image.
+    ``channel_map`` (default: the host's default map) is compiled into the image;
+    ``unfitted`` motor indices are marked absent in it first (a build of its own,
+    under ``build/unfitted-...`` unless ``build_dir`` says otherwise).
 
     Raises:
         LinkError: the sources or the toolchain are missing, or the build failed
             (the message carries the compiler's last lines).
+        ConfigurationError: the channel map is invalid (from ``load_channel_map``).
     """
     if not (firmware_dir / "Makefile").is_file():
         raise LinkError(f"no firmware sources at {firmware_dir} (a source checkout is needed)")
@@ -82,9 +96,15 @@ def build_firmware(
             f"cannot build the firmware: {', '.join(missing)} not installed "
             "(scripts/bootstrap --system installs the AVR toolchain and simavr)"
         )
-    out = (build_dir or firmware_dir / "build").resolve()
-    cmap = (channel_map or DEFAULT_CHANNEL_MAP_PATH).resolve()
+    gone = frozenset(int(i) for i in unfitted)
+    default_dir = firmware_dir / "build"
+    if gone:
+        default_dir = default_dir / ("unfitted-" + "-".join(str(i) for i in sorted(gone)))
+    out = (build_dir or default_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    cmap = (channel_map or DEFAULT_CHANNEL_MAP_PATH).resolve()
+    if gone:
+        cmap = _variant_map(cmap, gone, out)
     with open(out / ".build-lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         result = subprocess.run(

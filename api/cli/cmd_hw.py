@@ -41,6 +41,11 @@ def register(sub: Any) -> None:
     sim.add_argument("--seed", type=int, default=0, help="noise and fault seed")
     sim.add_argument("--start-deg", metavar="A,B,..", help="six start SLG angles (deg)")
     sim.add_argument("--fault", action="append", default=[], metavar="M:KNOB", help=_FAULT_HELP)
+    sim.add_argument(
+        "--firmware",
+        action="store_true",
+        help="run each module on the real firmware image in simavr (builds it if needed)",
+    )
     sim.set_defaults(func=run_sim)
     disc = hw_sub.add_parser("discover", help="map module ids to serial ports")
     disc.add_argument("--ports", help="comma-separated ports (default: every likely port)")
@@ -116,6 +121,8 @@ def run_sim(args: argparse.Namespace) -> int:
     ids = parse_module_ids(args.modules)
     faults = parse_faults(args.fault, ids)
     start = _start(args.start_deg)
+    if args.firmware:
+        return _run_sim_firmware(args, ids, faults)
     specs = []
     for mid in ids:
         removed = faults.get(mid, {}).get("remove_motor")
@@ -141,6 +148,54 @@ def run_sim(args: argparse.Namespace) -> int:
         pass
     finally:
         server.stop()
+    return 0
+
+
+# ------------------------------------------------------------ --firmware
+# The same first line and the same knobs, served by the real image in simavr
+# (hw_bridge.firmware_sim); byte-level knobs and TCP belong to the Python device.
+_FIRMWARE_KNOBS = {"stuck": "stuck {i}", "stall": "stall {i}", "sensor_fail": "sensor_fail {i}:2"}
+
+
+def _run_sim_firmware(args: argparse.Namespace, ids: list[str], faults: dict[str, Any]) -> int:
+    from hw_bridge.firmware_sim import build_firmware, start_firmware_device
+
+    if args.tcp:
+        raise InputError("--tcp: not available with --firmware (the image speaks on a pty)")
+    start_deg = [float(x) for x in args.start_deg.split(",")] if args.start_deg else None
+    for mid, knobs in faults.items():
+        other = sorted(set(knobs) - set(_FIRMWARE_KNOBS) - {"remove_motor"})
+        if other:
+            raise InputError(f"--fault {mid}: {', '.join(other)} not available with --firmware")
+    devices = []
+    stop = threading.Event()
+    try:
+        for mid in ids:
+            knobs = faults.get(mid, {})
+            gone = [_slg_index(knobs["remove_motor"], mid)] if "remove_motor" in knobs else []
+            device = start_firmware_device(
+                mid, start_slg_deg=start_deg, seed=args.seed, build=build_firmware(unfitted=gone)
+            )
+            devices.append(device)
+            for name, template in _FIRMWARE_KNOBS.items():
+                if name in knobs:
+                    device.knob(template.format(i=_slg_index(knobs[name], mid)))
+        sys.stdout.write(json.dumps({"ports": {d.module_id: d.port for d in devices}}) + "\n")
+        sys.stdout.flush()
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        if not args.json:
+            print(
+                f"serving {len(ids)} module(s) on the firmware image; Ctrl-C stops", file=sys.stderr
+            )
+        while not stop.wait(0.2):
+            if not all(d.running for d in devices):
+                print("a firmware simulator ended", file=sys.stderr)
+                return 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for device in devices:
+            device.close()
     return 0
 
 

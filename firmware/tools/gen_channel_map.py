@@ -114,7 +114,9 @@ def main(argv: list[str]) -> int:
         print(f"{src}: cannot generate the channel map: {exc}", file=sys.stderr)
         return 1
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text, encoding="utf-8")
+    # Rewrite only on a change, so that make rebuilds only when the map changed.
+    if not out.is_file() or out.read_text(encoding="utf-8") != text:
+        out.write_text(text, encoding="utf-8")
     return 0
 
 
