@@ -181,8 +181,9 @@ def test_deadman_opens_relays_within_250_ms_and_latches(device: FirmwareDevice, 
     time.sleep(0.45)
     off = device.relay_events()[-1]
     assert off["on"] == 0
+    # From the last byte handed to the chip's UART; the protocol allows 250..260 ms.
     delay_ms = (off["t_ns"] - off["last_rx_ns"]) / 1e6
-    assert 249.0 <= delay_ms <= 252.0
+    assert 250.0 < delay_ms <= 252.0
     refused = link.request(drive(0, Direction.EXTEND, 100))
     assert [e.code for e in link.stats.events] == [1]  # EVENT(DEADMAN_TRIPPED)
     assert isinstance(refused, Nack) and refused.reason == NackReason.FAULT_LATCHED

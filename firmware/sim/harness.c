@@ -95,9 +95,27 @@ static void on_port_change(struct avr_irq_t *irq, uint32_t value, void *param)
 
 static void on_uart_rx(struct avr_irq_t *irq, uint32_t value, void *param)
 {
-    (void)irq, (void)value, (void)param;
+    (void)irq, (void)param;
     H.last_rx_cycle = now_cycles();
     H.rx_bytes++;
+    if ((value & 0xFFu) == 0) { /* a delimiter: the reply latency counts from here */
+        H.delimiter_cycle = H.last_rx_cycle;
+        H.awaiting_reply = 1;
+    }
+}
+
+/* The first byte the chip sends after a delimiter arrived: one reply-latency sample. */
+static void on_uart_tx(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq, (void)value, (void)param;
+    if (!H.awaiting_reply)
+        return;
+    uint64_t cycles = now_cycles() - H.delimiter_cycle;
+    H.awaiting_reply = 0;
+    H.reply_count++;
+    H.reply_sum_cycles += cycles;
+    if (cycles > H.reply_max_cycles)
+        H.reply_max_cycles = cycles;
 }
 
 #define TICK_CYCLES ((uint64_t)(F_CPU_HZ * MODEL_TICK_S))
@@ -112,6 +130,19 @@ static void model_ticks_due(void)
         H.next_tick += TICK_CYCLES;
     }
 }
+
+/* A no-op timer every 100 us: a sleeping core jumps to its next timer at once, and
+ * without this the next timer is the image's 1 ms tick, so a byte from the host
+ * would be stamped (and delivered) up to 1 ms late in simulated time. */
+#define QUANTUM_CYCLES (F_CPU_HZ / 10000u)
+
+static avr_cycle_count_t on_quantum(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)avr, (void)param;
+    return when + QUANTUM_CYCLES;
+}
+
+static void arm_quantum(void) { avr_cycle_timer_register(H.avr, QUANTUM_CYCLES, on_quantum, NULL); }
 
 static uint16_t bus_angle(void *ctx, int ch) { return module_model_sensor_raw(ctx, ch); }
 
@@ -145,11 +176,14 @@ static void watch_registers(void)
     }
     avr_irq_register_notify(avr_io_getirq(H.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT),
                             on_uart_rx, NULL);
+    avr_irq_register_notify(avr_io_getirq(H.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+                            on_uart_tx, NULL);
 }
 
 void harness_reset(uint8_t cause, const char *why)
 {
     avr_reset(H.avr);
+    arm_quantum();
     H.avr->data[MCUSR_ADDR] = cause;
     fprintf(H.events, "{\"event\":\"reset\",\"t_ns\":%llu,\"cause\":%u,\"why\":\"%s\"}\n",
             (unsigned long long)harness_now_ns(), cause, why);
@@ -217,6 +251,7 @@ static int start(const harness_args_t *a)
     twi_bus_attach(&H.bus, H.avr, bus_angle, &H.model);
     watch_registers();
     H.next_tick = TICK_CYCLES;
+    arm_quantum();
     uart_pty_init(H.avr, &H.pty);
     uart_pty_connect(&H.pty, '0');
 
@@ -259,8 +294,10 @@ int main(int argc, char **argv)
             fprintf(stderr, "modur-fw-sim: the core stopped (state %d)\n", state);
             break;
         }
-        if (H.avr->cycle < last_cycle)
-            H.cycle_base += last_cycle; /* a reset restarted the count */
+        if (H.avr->cycle < last_cycle) { /* a reset restarted the count, cancelled timers */
+            H.cycle_base += last_cycle;
+            arm_quantum();
+        }
         last_cycle = H.avr->cycle;
         knobs_after_step();
         model_ticks_due();

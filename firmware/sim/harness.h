@@ -46,6 +46,9 @@ typedef struct {
     uint64_t ticks, next_tick; /* model ticks done; harness cycle of the next */
     uint64_t cycle_base; /* cycles before the last restart of simavr's count */
     uint64_t last_rx_cycle, rx_bytes;
+    /* Reply latency: from a received delimiter to the next byte sent (cycles). */
+    uint64_t delimiter_cycle, reply_count, reply_sum_cycles, reply_max_cycles;
+    int awaiting_reply;
     double speed;
     long boot_delay_ms;
     int inotify_fd;

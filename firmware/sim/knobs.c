@@ -45,7 +45,11 @@ static void emit_state(void)
     fprintf(H.events, "],\"slg_deg\":[");
     for (int i = 0; i < MODEL_SLGS; i++)
         fprintf(H.events, "%s%.6f", i ? "," : "", actual[i] * 180.0 / M_PI);
-    fprintf(H.events, "],\"hooks\":[");
+    fprintf(H.events, "],\"reply_latency_us\":{\"count\":%llu,\"mean\":%.1f,\"max\":%.1f}",
+            (unsigned long long)H.reply_count,
+            H.reply_count ? (double)H.reply_sum_cycles / (double)H.reply_count / 16.0 : 0.0,
+            (double)H.reply_max_cycles / 16.0);
+    fprintf(H.events, ",\"hooks\":[");
     for (int c = 0; c < MODEL_CONNECTORS; c++)
         fprintf(H.events, "%s%.4f", c ? "," : "", H.model.hook[c]);
     fprintf(H.events, "]}\n");

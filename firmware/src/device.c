@@ -206,7 +206,9 @@ void device_frame(const frame_t *f, uint32_t now_ms)
 
 void device_tick(uint32_t now_ms)
 {
-    if (!D.armed || D.tripped || now_ms - D.last_valid_ms < DEADMAN_MS)
+    /* Strictly more than 250 whole ticks: the frame came somewhere inside its tick,
+     * so this trips between 250 and 251 ms after it, never before (section 5). */
+    if (!D.armed || D.tripped || now_ms - D.last_valid_ms <= DEADMAN_MS)
         return;
     D.tripped = 1;
     emergency_stop(now_ms);

@@ -43,9 +43,11 @@ void uart_init(uint32_t baud)
 {
     /* Double speed (U2X): 250000 baud is UBRR 7, exact at 16 MHz. */
     uint16_t ubrr = (uint16_t)((F_CPU / 8u + baud / 2u) / baud - 1u);
+    /* U2X before UBRR: the chip does not care, but simavr derives the byte time
+     * when UBRR is written and would otherwise simulate half the baud rate. */
+    UCSR0A = _BV(U2X0);
     UBRR0H = (uint8_t)(ubrr >> 8);
     UBRR0L = (uint8_t)ubrr;
-    UCSR0A = _BV(U2X0);
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 }
