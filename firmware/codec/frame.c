@@ -19,8 +19,9 @@ static rx_result_t decode(const uint8_t *enc, uint8_t len, frame_t *out)
         return RX_ERR_COBS;
     if (n < (long)BODY_MIN || n > (long)BODY_MAX)
         return RX_ERR_LENGTH;
-    /* The CRC over the whole body, CRC included, is zero for a good frame. */
-    if (crc16_ccitt_false(body, (size_t)n) != 0)
+    /* LSB first on the wire (docs/protocol.md, section 2). */
+    uint16_t sent = (uint16_t)(body[n - 2] | ((uint16_t)body[n - 1] << 8));
+    if (crc16_ccitt_false(body, (size_t)n - 2u) != sent)
         return RX_ERR_CRC;
     out->version = body[0];
     out->seq = body[1];
@@ -65,8 +66,8 @@ size_t frame_encode(uint8_t seq, uint8_t type, const uint8_t *payload, size_t le
     if (len)
         memcpy(body + 3, payload, len);
     uint16_t crc = crc16_ccitt_false(body, len + 3u);
-    body[len + 3u] = (uint8_t)(crc >> 8);
-    body[len + 4u] = (uint8_t)(crc & 0xFFu);
+    body[len + 3u] = (uint8_t)(crc & 0xFFu);
+    body[len + 4u] = (uint8_t)(crc >> 8);
     size_t n = cobs_encode(body, len + BODY_MIN, out);
     out[n] = 0;
     return n + 1u;

@@ -1,4 +1,4 @@
-/* Frames on the wire: COBS(version | seq | type | payload | CRC-16 MSB first) 0x00.
+/* Frames on the wire: COBS(version | seq | type | payload | CRC-16 LSB first) 0x00.
  * Sans-I/O: the receiver consumes bytes one at a time; the encoder fills a buffer. */
 #ifndef MODUR_FRAME_H
 #define MODUR_FRAME_H
