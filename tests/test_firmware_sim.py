@@ -247,6 +247,20 @@ def test_sensor_failures_are_reported_per_channel(device: FirmwareDevice, link: 
     assert all(s.status == SensorStatus.MUX_NACK and s.raw == 0xFFFF for s in state.sensors)
 
 
+def test_a_hung_bus_times_out_within_the_reply_budget(device: FirmwareDevice, link: Link) -> None:
+    device.knob("bus_hang")
+    state = link.request(ReadState())
+    assert isinstance(state, State)
+    assert all(s.status == SensorStatus.MUX_NACK and s.raw == 0xFFFF for s in state.sensors)
+    # Two transactions give up after 0.5 ms each, then the bus counts as hung: the
+    # reply starts well within the protocol's 5 ms.
+    assert device.state()["reply_latency_us"]["max"] < 3000
+    device.knob("bus_ok")
+    state = link.request(ReadState())
+    assert isinstance(state, State)
+    assert all(s.status == SensorStatus.OK for s in state.sensors)  # the bus recovers
+
+
 def test_a_stuck_sensor_reads_ok_but_frozen(device: FirmwareDevice, link: Link) -> None:
     device.knob("stuck 3")
     link.request(drive(3, Direction.EXTEND, 400))

@@ -7,6 +7,8 @@
  *   mux off | mux on          the TCA9548A stops or starts answering
  *   stall I | unstall I       motor I runs without moving (or moves again)
  *   hang                      the image stops in its loop; the watchdog must reset it
+ *   bus_hang | bus_ok         the TWI never completes a step (SCL held low, as a hung
+ *                             slave does): the image's time limits must fire
  * The names follow the Python simulated device's fault knobs. */
 #define _GNU_SOURCE
 #include <math.h>
@@ -24,6 +26,8 @@ static struct {
     uint32_t addr;
     uint8_t saved[2];
 } g_hang;
+
+static int g_bus_hang;
 
 static void emit_error(const char *what, const char *line)
 {
@@ -71,6 +75,10 @@ static void hang(void)
 
 void knobs_after_step(void)
 {
+    /* A hung bus: the TWI interrupt never arrives, because TWIE (TWCR bit 0, data
+     * address 0xBC) is cleared as soon as the image sets it. */
+    if (g_bus_hang)
+        H.avr->data[0xBC] &= (uint8_t)~1u;
     /* simavr's watchdog reset sets WDRF in MCUSR (0x54); the image clears it in its
      * first instructions, so this sees it at least once. */
     if (g_hang.active && (H.avr->data[0x54] & 0x08u)) {
@@ -100,6 +108,8 @@ static void command(const char *line)
         H.stop = 1;
     } else if (strcmp(line, "hang") == 0 || strcmp(line, "reboot") == 0) {
         hang();
+    } else if (strcmp(line, "bus_hang") == 0 || strcmp(line, "bus_ok") == 0) {
+        g_bus_hang = strcmp(line, "bus_hang") == 0;
     } else if (strcmp(line, "mux off") == 0 || strcmp(line, "mux on") == 0) {
         H.bus.mux_present = strcmp(line, "mux on") == 0;
     } else if (strncmp(line, "stuck ", 6) == 0 && (ch = channel(arg, BUS_SENSORS)) >= 0) {

@@ -16,14 +16,25 @@
 static const uint8_t mux_channel[SLG_COUNT] = {CM_SENSORS(X_MUXCH)};
 static const uint8_t sensor_addr[SLG_COUNT] = {CM_SENSORS(X_ADDR)};
 
-static uint8_t read_one(uint8_t k, uint16_t *raw)
+/* After this many timed-out transactions in one READ_STATE the bus counts as hung
+ * (a device holding SDA or SCL blocks every channel) and the remaining channels are
+ * reported without trying: the reply must start within 5 ms. */
+#define MAX_TIMEOUTS 2u
+
+static uint8_t read_one(uint8_t k, uint16_t *raw, uint8_t *timeouts)
 {
     uint8_t select = (uint8_t)(1u << mux_channel[k]);
-    if (twi_write(CM_MUX_ADDR, &select, 1) != TWI_OK)
+    twi_result_t r = twi_write(CM_MUX_ADDR, &select, 1);
+    if (r != TWI_OK) {
+        *timeouts += r == TWI_TIMEOUT;
         return SENSOR_STATUS_MUX_NACK;
+    }
     uint8_t b[3];
-    if (twi_read_reg(sensor_addr[k], AS5600_STATUS, b, 3) != TWI_OK)
+    r = twi_read_reg(sensor_addr[k], AS5600_STATUS, b, 3);
+    if (r != TWI_OK) {
+        *timeouts += r == TWI_TIMEOUT;
         return SENSOR_STATUS_SENSOR_NACK;
+    }
     if (!(b[0] & STATUS_MD))
         return SENSOR_STATUS_NO_MAGNET;
     if (b[0] & STATUS_ML)
@@ -36,13 +47,20 @@ static uint8_t read_one(uint8_t k, uint16_t *raw)
 
 void sensors_read_all(uint8_t status[], uint16_t raw[])
 {
+    uint8_t timeouts = 0;
     for (uint8_t k = 0; k < SLG_COUNT; k++) {
         raw[k] = RAW_INVALID;
-        status[k] = (CM_SENSOR_MASK & (1u << k)) ? read_one(k, &raw[k])
-                                                  : SENSOR_STATUS_NOT_FITTED;
+        if (!(CM_SENSOR_MASK & (1u << k)))
+            status[k] = SENSOR_STATUS_NOT_FITTED;
+        else if (timeouts >= MAX_TIMEOUTS)
+            status[k] = SENSOR_STATUS_MUX_NACK; /* hung bus: not tried */
+        else
+            status[k] = read_one(k, &raw[k], &timeouts);
         if (status[k] != SENSOR_STATUS_OK)
             raw[k] = RAW_INVALID;
     }
-    uint8_t none = 0;
-    (void)twi_write(CM_MUX_ADDR, &none, 1);
+    if (timeouts < MAX_TIMEOUTS) {
+        uint8_t none = 0;
+        (void)twi_write(CM_MUX_ADDR, &none, 1);
+    }
 }
