@@ -25,12 +25,14 @@ def _command_modules() -> list[ModuleType]:
         cmd_experiment,
         cmd_fk,
         cmd_hw,
+        cmd_plan,
         cmd_pose,
         cmd_preview,
         cmd_replay,
         cmd_serve,
         cmd_topology,
         cmd_validate,
+        cmd_workspace,
     )
 
     return [
@@ -38,6 +40,8 @@ def _command_modules() -> list[ModuleType]:
         cmd_validate,
         cmd_fk,
         cmd_topology,
+        cmd_workspace,
+        cmd_plan,
         cmd_replay,
         cmd_preview,
         cmd_demo,
