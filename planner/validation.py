@@ -1,15 +1,17 @@
 """Is a configuration something the robot can be in? Every problem, with its place.
 
-The planner checks its start and goal before it searches: every module linked to a
-dock by locked connections, every joint state a valid shape (the six SLG angles fit
-a pose, the pose passes the four constraints), every loop closed, no two bodies
-overlapping and none below the base plane (the simulator's body model).
+The planner checks its start and goal before it searches, first as ``modur validate``
+does (:func:`kinematics.assembly_validation.geometry_problems`: every joint state a
+valid shape, every loop closed, no overlap, nothing below the base), then with the
+simulator's body model that every plan is replayed against (the planner plans with
+that model, so a start it calls overlapping cannot be planned from).
 """
 
 from __future__ import annotations
 
 import math
 
+from kinematics.assembly_validation import geometry_problems
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, violations
 from planner.assembly import AssemblyModel
 from planner.bodies import SIMULATOR_BODY, BodyModel, CollisionQuery
@@ -66,6 +68,9 @@ def configuration_problems(
             f"module {m!r} is not linked to any dock by locked connections"
             for m in topo.unlinked_modules
         ]
+    general = [str(p) for p in geometry_problems(configuration, limits=limits)]
+    if general:
+        return general
     poses, residual = model.poses_of(configuration)
     problems: list[str] = []
     for i, module_id in enumerate(topo.module_ids):
@@ -99,10 +104,13 @@ def configuration_problems(
     if hit is not None:
         i, j = hit
         if j < 0:
-            problems.append(f"module {topo.module_ids[i]!r} reaches below the base plane")
+            problems.append(
+                f"module {topo.module_ids[i]!r} reaches below the base plane "
+                "(the simulator's body model)"
+            )
         else:
             problems.append(
-                f"modules {topo.module_ids[i]!r} and {topo.module_ids[j]!r} overlap "
-                f"(closer than {body.contact_mm:g} mm)"
+                f"modules {topo.module_ids[i]!r} and {topo.module_ids[j]!r} come closer "
+                f"than {body.contact_mm:g} mm (the simulator's body model)"
             )
     return problems

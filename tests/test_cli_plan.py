@@ -80,7 +80,11 @@ def test_invalid_start_exits_1_with_the_problems(files: Path) -> None:
     _write(files / "bad.json", bad)
     out = run(["plan", "bad.json", "goal.json", "-o", "p.json"], files)
     assert out.returncode == 1
-    assert "not a valid configuration" in out.stderr and "start: module 'M_C'" in out.stderr
+    assert (
+        "not a valid configuration" in out.stderr
+        and "start: $.modules[2]" in out.stderr
+        and "'M_C'" in out.stderr
+    )
     assert not (files / "p.json").exists()
 
 

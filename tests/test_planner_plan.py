@@ -104,7 +104,7 @@ def test_invalid_start_lists_its_problems() -> None:
     bad = paper_start().with_joint_state("M_C", np.radians([50, 50, 50, 50, 50, 50]))
     with pytest.raises(InvalidProblem) as info:
         plan(bad, paper_goal())
-    assert any("start: module 'M_C'" in p for p in info.value.problems)
+    assert any(p.startswith("start: $.modules[2]") and "'M_C'" in p for p in info.value.problems)
 
 
 def test_module_counts_must_agree() -> None:
