@@ -13,6 +13,7 @@ its input connector ``model.input_connector[i]``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numba
@@ -149,12 +150,16 @@ class AssemblyModel:
                 poses[rows], residual[rows] = slg_to_pose(slg[rows], c)
         return poses, residual
 
-    def slg_of(self, poses: npt.ArrayLike) -> FloatArray:
-        """Physical SLG angles (..., N, 6) of pose parameters (..., N, 5)."""
+    def slg_of(self, poses: npt.ArrayLike, modules: Sequence[int] | None = None) -> FloatArray:
+        """Physical SLG angles (..., M, 6) of pose parameters (..., M, 5).
+
+        ``modules`` names the module index of each of the M rows (default: all N).
+        """
         p = np.asarray(poses, dtype=np.float64)
+        index = list(range(self.n_modules)) if modules is None else list(modules)
         out = np.empty((*p.shape[:-1], 6))
         for c in CONNECTORS:
-            rows = [i for i, inp in enumerate(self.input_connector) if inp == c]
+            rows = [k for k, i in enumerate(index) if self.input_connector[i] == c]
             if rows:
                 out[..., rows, :] = pose_to_slg(p[..., rows, :], c)
         return out

@@ -22,7 +22,7 @@ from planner.budget import Budget, RunStats
 from planner.ik import IkOptions
 from planner.workspace import WorkspaceTable, workspace_table
 from topology.configuration import Configuration, Topology
-from topology.parts import Connection, Port
+from topology.parts import Connection
 
 __all__ = ["PlanContext", "PlanSettings", "PlanState", "StepDraft"]
 
@@ -60,10 +60,14 @@ class PlanSettings:
 
 @dataclass(frozen=True, eq=False)
 class PlanState:
-    """A configuration, and the released faces that still touch ((port, port) pairs)."""
+    """A configuration, and the released connections whose faces still touch.
+
+    ``touching`` holds those connections (``locked=False``); they are not part of the
+    topology (nor of its canonical key) but exempt their faces from collision tests.
+    """
 
     configuration: Configuration
-    touching: frozenset[tuple[Port, Port]] = frozenset()
+    touching: frozenset[Connection] = frozenset()
 
     @property
     def topology(self) -> Topology:
@@ -81,7 +85,8 @@ class PlanState:
         """The touching faces as (module, connector, module, connector) indices."""
         topo = self.topology
         out = []
-        for a, b in self.touching:
+        for conn in self.touching:
+            a, b = conn.a, conn.b
             out.append(
                 (
                     topo.index_of(a.node),

@@ -2,7 +2,8 @@
 
 :func:`plan` checks the problem, searches over configurations chaining transitions
 (A* or breadth-first, :mod:`planner.search`) with each transition realised lazily
-(inverse kinematics and an OMPL path, :mod:`planner.transition`), appends a rotation
+(inverse kinematics when a candidate is first tried, the OMPL motion only once it
+lies on a path to the goal, :mod:`planner.transition`), appends a rotation
 to the goal joint states when asked (:mod:`planner.rotation`), and writes the plan.
 
 >>> from planner import PlanOptions, plan
@@ -29,12 +30,12 @@ from planner.document import build_document
 from planner.options import ALL_MODULES, PlanOptions
 from planner.rotation import realize_rotation
 from planner.search import Candidate, search
-from planner.transition import realize_transition
+from planner.transition import PreparedTransition, finish_transition, prepare_transition
 from planner.validation import configuration_problems
 from topology.canonical import module_mapping
 from topology.configuration import Configuration, Topology
 from topology.errors import InvalidProblem, NoPlanFound
-from topology.parts import Port
+from topology.parts import Connection, Port
 from topology.plan import PlanDocument
 
 __all__ = ["plan"]
@@ -42,17 +43,20 @@ __all__ = ["plan"]
 
 @dataclass(frozen=True, eq=False)
 class _Node:
+    """A search node: a state, and the transition that led to it (motion once planned)."""
+
     state: PlanState
+    prepared: PreparedTransition | None = None
     draft: StepDraft | None = None
 
 
-def _without_released(topology: Topology) -> tuple[Topology, frozenset[tuple[Port, Port]]]:
-    """The topology without released connections, and those faces (still touching)."""
+def _without_released(topology: Topology) -> tuple[Topology, frozenset[Connection]]:
+    """The topology without released connections, and those between modules (touching)."""
     released = [c for c in topology.connections if not c.locked]
     if not released:
         return topology, frozenset()
     kept = tuple(c for c in topology.connections if c.locked)
-    faces = frozenset((c.a, c.b) for c in released if not c.a.is_dock and not c.b.is_dock)
+    faces = frozenset(c for c in released if not c.a.is_dock and not c.b.is_dock)
     return Topology(topology.module_ids, topology.docks, kept), faces
 
 
@@ -184,8 +188,15 @@ def plan(
     first = _Node(PlanState(start.with_topology(start_topology), touching))
 
     def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
-        done = realize_transition(ctx, node.state, spec, max_path_modules=options.max_path_modules)
-        return None if done is None else _Node(done[0], done[1])
+        prepared = prepare_transition(
+            ctx, node.state, spec, max_path_modules=options.max_path_modules
+        )
+        return None if prepared is None else _Node(prepared.after, prepared)
+
+    def confirm(parent: _Node, node: _Node) -> _Node | None:
+        assert node.prepared is not None
+        draft = finish_transition(ctx, node.prepared)
+        return None if draft is None else _Node(node.state, node.prepared, draft)
 
     result = search(
         first,
@@ -199,6 +210,7 @@ def plan(
         seed=options.seed,
         stats=stats,
         progress=progress,
+        confirm=confirm,
     )
     drafts = [n.draft for n in result.nodes if n.draft is not None]
     targets = _goal_targets(result.nodes[-1].state, goal, goal_topology, options)

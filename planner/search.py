@@ -10,7 +10,11 @@ The search knows nothing of robots. A problem is four callables:
   as in lazy PRM): candidates that never reach the front of the queue cost nothing;
 * ``is_goal(node)``, tested when a node is popped;
 * ``key(node)``: equal keys are one node (for configurations: the canonical key,
-  so renamed twins are one node).
+  so renamed twins are one node);
+* optionally ``confirm(parent, child)``: the expensive rest of an edge (for
+  transitions: the OMPL motion), run only for the edges of a path that reaches a goal,
+  in order. When an edge fails, that child and everything found below it are
+  dropped (their keys reopened) and the search goes on.
 
 Priorities: A* pops the smallest ``g + h``, then the smallest ``h``, then the
 smallest hint; breadth-first pops the fewest actions, then the hint. The last
@@ -105,6 +109,7 @@ def search(
     seed: int = 0,
     stats: RunStats | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    confirm: Callable[[N, N], N | None] | None = None,
 ) -> SearchResult[N, A]:
     """Search from ``start`` to a node where ``is_goal`` holds.
 
@@ -117,6 +122,7 @@ def search(
         seed: seeds the last tie-breaker.
         stats: counters to add to (a new one if None).
         progress: called after each expansion with a small dict of counters.
+        confirm: completes the edges of a goal path (see the module docstring).
 
     Returns:
         The path found.
@@ -134,6 +140,34 @@ def search(
     parents: list[tuple[int, A | None]] = [(-1, None)]
     closed: set[Hashable] = set()
     queue: list[_Entry] = []
+    keys: list[Hashable] = [key(start)]
+    children: dict[int, list[int]] = {}
+    dead: set[int] = set()
+    confirmed: set[int] = {0}
+
+    def confirm_path(index: int) -> int | None:
+        """Confirm the edges to ``index`` from the start; the first failing child, or None."""
+        path = []
+        while index > 0:
+            path.append(index)
+            index = parents[index][0]
+        for i in reversed(path):
+            if i in confirmed or confirm is None:
+                continue
+            done = confirm(nodes[parents[i][0]], nodes[i])
+            if done is None:
+                return i
+            nodes[i] = done
+            confirmed.add(i)
+        return None
+
+    def drop(index: int) -> None:
+        stack = [index]
+        while stack:
+            i = stack.pop()
+            dead.add(i)
+            closed.discard(keys[i])
+            stack.extend(children.get(i, []))
 
     def priority(g: float, depth: int, cand: Candidate[A]) -> tuple[float, ...]:
         goal_first = 0.0 if cand.goal_hint else 1.0
@@ -159,7 +193,7 @@ def search(
         budget.check()
     if is_goal(start):
         return SearchResult([start], [], 0.0, stats)
-    closed.add(key(start))
+    closed.add(keys[0])
     push_children(0, 0.0, 0)
     stats.nodes_expanded += 1
     _report(progress, stats, queue, budget)
@@ -169,6 +203,8 @@ def search(
         if max_expansions is not None and stats.nodes_expanded >= max_expansions:
             raise _exhausted(f"the expansion limit of {max_expansions} was reached", stats)
         entry = heapq.heappop(queue)
+        if entry.parent in dead:
+            continue
         child = realize(nodes[entry.parent], entry.action)
         if child is None:
             stats.nodes_rejected += 1
@@ -178,9 +214,16 @@ def search(
             continue
         nodes.append(child)
         parents.append((entry.parent, entry.action))
+        keys.append(child_key)
         index = len(nodes) - 1
+        children.setdefault(entry.parent, []).append(index)
         if is_goal(child):
-            return _result(nodes, parents, index, entry.g, stats)
+            failed = confirm_path(index)
+            if failed is None:
+                return _result(nodes, parents, index, entry.g, stats)
+            stats.nodes_rejected += 1
+            drop(failed)
+            continue
         closed.add(child_key)
         push_children(index, entry.g, entry.depth)
         stats.nodes_expanded += 1

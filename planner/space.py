@@ -255,7 +255,7 @@ def densify(
         while True:
             s = np.linspace(0.0, 1.0, n + 1)[:, None]
             seg = a + s * (b - a)
-            slg = space.model.slg_of(space.poses(seg)[:, space.moving])
+            slg = space.model.slg_of(space.poses(seg)[:, space.moving], space.moving)
             if np.max(np.abs(np.diff(slg, axis=0)), initial=0.0) <= max_step_rad:
                 break
             n *= 2
@@ -273,6 +273,6 @@ def timed(
     space: MotionSpace, path: FloatArray, t0_s: float, motion: MotionModel = DEFAULT_MOTION
 ) -> tuple[FloatArray, FloatArray]:
     """Times (n,) from ``t0_s`` and SLG angles (n, M, 6) of the moving modules."""
-    slg = space.model.slg_of(space.poses(path)[:, space.moving])
+    slg = space.model.slg_of(space.poses(path)[:, space.moving], space.moving)
     steps = np.max(np.abs(np.diff(slg, axis=0)), axis=(1, 2)) / motion.slg_rate_rad_s
     return t0_s + np.concatenate([[0.0], np.cumsum(steps)]), slg
