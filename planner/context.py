@@ -81,22 +81,6 @@ class PlanState:
     def poses(self) -> Poses:
         return self.model.poses_of(self.configuration)[0]
 
-    def touching_faces(self) -> list[tuple[int, int, int, int]]:
-        """The touching faces as (module, connector, module, connector) indices."""
-        topo = self.topology
-        out = []
-        for conn in self.touching:
-            a, b = conn.a, conn.b
-            out.append(
-                (
-                    topo.index_of(a.node),
-                    "ABCD".index(str(a.connector)),
-                    topo.index_of(b.node),
-                    "ABCD".index(str(b.connector)),
-                )
-            )
-        return out
-
 
 @dataclass(frozen=True)
 class StepDraft:

@@ -93,7 +93,7 @@ def passes_condition_2(
 def _apart_pairs(space: MotionSpace) -> list[tuple[int, int]]:
     """Pairs with a moved module and no face contact: their bodies must stay apart."""
     model = space.model
-    linked = {frozenset(f[::2]) for f in space.faces}
+    linked = space.linked
     affected = set(space.affected)
     n = model.n_modules
     return [

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -60,6 +60,7 @@ def plan_motion(
     budget: Budget | None = None,
     stats: RunStats | None = None,
     simplify: bool = True,
+    valid_batch: Callable[[FloatArray], npt.NDArray[np.bool_]] | None = None,
 ) -> FloatArray:
     """A path of states (n, d) from ``q_start`` to ``q_goal``, every motion valid.
 
@@ -74,6 +75,9 @@ def plan_motion(
         seed: OMPL's random seed (> 0 is used as is; 0 becomes 1).
         budget, stats: the run's deadline and counters.
         simplify: shortcut and smooth the path (every state still checked).
+        valid_batch: validity of many states (B, d) at once; when given, OMPL checks
+            every motion in one call on its states ``resolution_rad`` apart (a motion
+            validator) instead of one call per state.
 
     Returns:
         (n, d) states, the first ``q_start`` and the last ``q_goal``.
@@ -107,6 +111,7 @@ def plan_motion(
             max(1, int(seed) % (2**31 - 1)),
             budget,
             simplify,
+            valid_batch,
         )
     if budget is not None:
         budget.check()
@@ -128,6 +133,7 @@ def _solve(
     seed: int,
     budget: Budget | None,
     simplify: bool,
+    valid_batch: Callable[[FloatArray], npt.NDArray[np.bool_]] | None,
 ) -> FloatArray | None:
     from ompl import base as ob
     from ompl import geometric as og
@@ -155,6 +161,9 @@ def _solve(
     info = setup.getSpaceInformation()
     extent = max(space.getMaximumExtent(), 1e-9)
     info.setStateValidityCheckingResolution(min(1.0, resolution_rad / extent))
+    if valid_batch is not None:
+        validator = _batch_validator(ob, info, d, resolution_rad, valid_batch)
+        info.setMotionValidator(validator)
     a, b = space.allocState(), space.allocState()
     for k in range(d):
         a[k], b[k] = float(start[k]), float(goal[k])
@@ -181,3 +190,23 @@ def _solve(
 def path_length(path: FloatArray) -> float:
     """Euclidean length of a state path (n, d)."""
     return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=-1))) if len(path) > 1 else 0.0
+
+
+def _batch_validator(
+    ob: Any,
+    info: Any,
+    d: int,
+    resolution_rad: float,
+    valid_batch: Callable[[FloatArray], npt.NDArray[np.bool_]],
+) -> Any:
+    """An OMPL motion validator that checks a whole motion with one batch call."""
+
+    class BatchMotionValidator(ob.MotionValidator):
+        def checkMotion(self, s1: Any, s2: Any) -> bool:
+            a = np.fromiter((s1[k] for k in range(d)), dtype=np.float64, count=d)
+            b = np.fromiter((s2[k] for k in range(d)), dtype=np.float64, count=d)
+            n = max(2, int(np.ceil(np.linalg.norm(b - a) / resolution_rad)) + 1)
+            q = a + np.linspace(0.0, 1.0, n)[1:, None] * (b - a)
+            return bool(np.all(valid_batch(q)))
+
+    return BatchMotionValidator(info)

@@ -16,8 +16,9 @@ import numpy as np
 from kinematics._types import FloatArray
 from kinematics.module import pose_to_vectors
 from planner.context import PlanContext, PlanState, StepDraft
-from planner.space import MotionSpace, frozen_parameters, timed
-from planner.transition import plan_densified
+from planner.sampling import timed
+from planner.space import MotionSpace, frozen_parameters
+from planner.transition import drop_parted, plan_densified
 from planner.workspace import condition_1
 from topology.errors import NoPlanFound, PathPlanningError
 
@@ -70,7 +71,7 @@ def realize_rotation(
                 f"module {topo.module_ids[m]!r}: condition 1 fails, connector role(s) {bad} "
                 "have no workspace at the goal direction"
             )
-    space = MotionSpace(model, state.poses, indices, state.touching_faces())
+    space = MotionSpace(model, state.poses, indices, tuple(state.touching))
     q_goal = goal[space.variables[:, 0], space.variables[:, 1]]
     problem = space.first_problem(q_goal)
     if problem is not None:
@@ -79,9 +80,11 @@ def realize_rotation(
         path = plan_densified(ctx, space, q_goal)
     except PathPlanningError as exc:
         raise NoPlanFound(f"no collision-free rotation to the goal joint states: {exc}") from exc
-    times, slg = timed(space, path, 0.0, ctx.settings.motion)
+    times, slg = timed(space, path, ctx.settings.motion)
     configuration = state.configuration.with_joint_states(model.slg_of(space.poses(path[-1])))
-    new_state = PlanState(configuration, state.touching)
+    new_state = drop_parted(PlanState(configuration, state.touching))
+    if new_state is None:
+        raise NoPlanFound("the rotation leaves released faces neither touching nor clear")
     draft = StepDraft(
         kind="rotation",
         module_ids=tuple(topo.module_ids[m] for m in space.moving),

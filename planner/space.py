@@ -9,15 +9,14 @@ and on all four B and C parameters for roles B and C (each one's x axis points a
 other, its Outer partner); role D, the input, is fixed in {O}.
 
 A state is valid when every moving module passes the four constraints (with the
-planning margin below 180 deg), nothing collides (:mod:`planner.bodies`), and every
+planning margin below 180 deg), nothing collides (:mod:`planner.collide`), and every
 loop through a moved module still closes.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Final
 
@@ -25,11 +24,11 @@ import numpy as np
 import numpy.typing as npt
 
 from kinematics._types import BoolArray, FloatArray, Poses
+from kinematics.collision import BodyModel
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, valid_poses
-from kinematics.motion import DEFAULT_MOTION, MotionModel
 from planner.assembly import AssemblyModel, mate_transform
-from planner.bodies import PLANNING_BODY, BodyModel, CollisionQuery
-from topology.errors import PathPlanningError
+from planner.collide import PLANNING_BODY, Collider
+from topology.parts import Connection
 
 __all__ = [
     "PLANNING_LIMITS",
@@ -37,11 +36,8 @@ __all__ = [
     "POSE_UPPER",
     "MotionSpace",
     "closure_errors",
-    "densify",
     "frozen_parameters",
-    "model_faces",
     "subtree_of",
-    "timed",
 ]
 
 #: The planning margin below 180 deg (docs/model.md: x_P is undefined at 180).
@@ -128,25 +124,28 @@ class MotionSpace:
         model: the topology's kinematic model.
         base_poses: (N, 5) the joint state the motion starts from.
         modules: the modules allowed to move (their non-frozen parameters move).
-        mated: (module, connector, module, connector) faces exempt from collision
-            tests (every connection, released faces still touching, the one about to
-            be made); connections of the model are added automatically.
+        extra: mated faces beyond the topology's connections, exempt from collision
+            tests: released faces still touching, the connection about to be made.
         limits: module constraints of moving modules.
-        body: the collision model.
+        body: the collision body model.
+        min_centre_mm: module pairs whose centres must stay at least this far apart.
+
+    Raises:
+        StructureError: the extra faces cannot all be mated at once.
     """
 
     model: AssemblyModel
     base_poses: Poses
     modules: Sequence[int]
-    mated: Iterable[tuple[int, int, int, int]] = ()
+    extra: Sequence[Connection] = ()
     limits: ConstraintLimits = PLANNING_LIMITS
     body: BodyModel = PLANNING_BODY
     min_centre_mm: dict[tuple[int, int], float] = field(default_factory=dict)
     variables: npt.NDArray[np.int64] = field(init=False)
     moving: list[int] = field(init=False)
     affected: list[int] = field(init=False)
-    query: CollisionQuery = field(init=False)
-    faces: list[tuple[int, int, int, int]] = field(init=False)
+    linked: set[frozenset[int]] = field(init=False)
+    collider: Collider = field(init=False)
 
     def __post_init__(self) -> None:
         self.base_poses = np.array(self.base_poses, dtype=np.float64)
@@ -158,12 +157,13 @@ class MotionSpace:
         for m in self.moving:
             affected.update(subtree_of(self.model, m))
         self.affected = sorted(affected)
-        n = self.model.n_modules
-        test_pairs = [
-            (i, j) for i in range(n) for j in range(i + 1, n) if i in affected or j in affected
-        ]
-        self.faces = list(self.mated) + model_faces(self.model)
-        self.query = CollisionQuery(n, test_pairs, self.faces, self.affected, self.body)
+        topo = self.model.topology
+        self.collider = Collider(topo, self.extra, self.body)
+        self.linked = {
+            frozenset((topo.index_of(c.a.node), topo.index_of(c.b.node)))
+            for c in (*topo.connections, *self.extra)
+            if not c.a.is_dock and not c.b.is_dock
+        }
         if self.limits != DEFAULT_LIMITS and not np.all(
             valid_poses(self.base_poses[self.moving], self.limits)
         ):
@@ -194,85 +194,43 @@ class MotionSpace:
         out[..., self.variables[:, 0], self.variables[:, 1]] = qa
         return out
 
-    def first_problem(self, q: npt.ArrayLike, *, closure: bool = True) -> str | None:
-        """None when the state is valid, else what is wrong (module indices).
+    def valid_batch(self, q: npt.ArrayLike) -> BoolArray:
+        """Constraints, centre distances and collisions of states (B, d); (B,) booleans.
 
-        ``closure=False`` skips the loop-closure test (exact by construction: loops
-        hold their parameters), which OMPL's many checks do not need.
+        Loops are not tested: they hold by construction (see :func:`first_problem`).
         """
+        qa = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        poses = self.poses(qa)
+        ok = np.all(valid_poses(poses[:, self.moving], self.limits), axis=-1)
+        if not ok.any():
+            return ok
+        idx = np.flatnonzero(ok)
+        centre_T, conn_T = self.model.frames_full(poses[idx])
+        good = np.ones(len(idx), dtype=bool)
+        for (i, j), d_min in self.min_centre_mm.items():
+            good &= np.linalg.norm(centre_T[:, i, :3, 3] - centre_T[:, j, :3, 3], axis=-1) >= d_min
+        if good.any():
+            keep = np.flatnonzero(good)
+            good[keep] = self.collider.free(centre_T[keep], conn_T[keep])
+        ok[idx] = good
+        return ok
+
+    def is_valid(self, q: npt.ArrayLike) -> bool:
+        """The test OMPL calls for one state (d,)."""
+        return bool(self.valid_batch(np.asarray(q)[None])[0])
+
+    def first_problem(self, q: npt.ArrayLike) -> str | None:
+        """None when the state (d,) is valid, loops included; else what is wrong."""
         poses = self.poses(q)
+        ids = self.model.topology.module_ids
         ok = valid_poses(poses[self.moving], self.limits)
         if not np.all(ok):
-            return f"module {self.moving[int(np.argmin(ok))]} breaks a constraint"
-        centres, conn_T = self.model.frames(poses)
-        hit = self.query.first_hit(centres, conn_T)
-        if hit is not None:
-            return f"modules {hit[0]} and {hit[1]} collide" if hit[1] >= 0 else "base contact"
-        for (i, j), d_min in self.min_centre_mm.items():
-            if np.linalg.norm(centres[i] - centres[j]) < d_min:
-                return f"modules {i} and {j} come nearer than {d_min:.1f} mm"
-        if closure and self.model.off_tree:
+            return f"module {ids[self.moving[int(np.argmin(ok))]]!r} breaks a constraint"
+        if not self.is_valid(q):
+            return "bodies collide or come too near"
+        if self.model.off_tree:
+            _, conn_T = self.model.frames(poses)
             err = closure_errors(self.model, conn_T)
             if np.any(err[:, 0] > 1e-3) or np.any(err[:, 1:] > 1e-5):
                 return "a loop opens"
         return None
-
-    def is_valid(self, q: npt.ArrayLike) -> bool:
-        """The test OMPL calls: constraints and collisions (loops hold by construction)."""
-        return self.first_problem(q, closure=False) is None
-
-
-def model_faces(model: AssemblyModel) -> list[tuple[int, int, int, int]]:
-    """Faces of every locked connection between modules (tree and loops)."""
-    faces: list[tuple[int, int, int, int]] = []
-    for i in range(model.n_modules):
-        if model.parent[i] >= 0:
-            faces.append(
-                (int(model.parent[i]), int(model.parent_connector[i]), i, _input_index(model, i))
-            )
-    for loop in model.off_tree:
-        if loop.module_b >= 0:
-            faces.append((loop.module_a, loop.connector_a, loop.module_b, loop.connector_b))
-    return faces
-
-
-def densify(
-    space: MotionSpace,
-    path: FloatArray,
-    *,
-    max_step_rad: float,
-    check: bool = True,
-) -> FloatArray:
-    """Subdivide a state path (n, d) until no SLG of a moving module changes by more
-    than ``max_step_rad`` between two states; with ``check``, every state is validated.
-
-    Raises:
-        PathPlanningError: a state of the densified path is not valid.
-    """
-    out = [path[0]]
-    for a, b in itertools.pairwise(path):
-        n = 1
-        while True:
-            s = np.linspace(0.0, 1.0, n + 1)[:, None]
-            seg = a + s * (b - a)
-            slg = space.model.slg_of(space.poses(seg)[:, space.moving], space.moving)
-            if np.max(np.abs(np.diff(slg, axis=0)), initial=0.0) <= max_step_rad:
-                break
-            n *= 2
-        out.extend(seg[1:])
-    dense = np.array(out)
-    if check:
-        for k, q in enumerate(dense):
-            problem = space.first_problem(q)
-            if problem is not None:
-                raise PathPlanningError(f"waypoint {k} of the motion is not valid: {problem}")
-    return dense
-
-
-def timed(
-    space: MotionSpace, path: FloatArray, t0_s: float, motion: MotionModel = DEFAULT_MOTION
-) -> tuple[FloatArray, FloatArray]:
-    """Times (n,) from ``t0_s`` and SLG angles (n, M, 6) of the moving modules."""
-    slg = space.model.slg_of(space.poses(path)[:, space.moving], space.moving)
-    steps = np.max(np.abs(np.diff(slg, axis=0)), axis=(1, 2)) / motion.slg_rate_rad_s
-    return t0_s + np.concatenate([[0.0], np.cumsum(steps)]), slg

@@ -22,22 +22,27 @@ import numpy as np
 from kinematics._types import FloatArray
 from kinematics.constants import CONNECTOR_INDEX
 from planner.candidates import TransitionSpec, apply_transition
+from planner.collide import Collider
 from planner.context import PlanContext, PlanState, StepDraft
 from planner.faces import axis_start, passes_condition_2, path_modules, solve_face
 from planner.paths import plan_motion
-from planner.space import MotionSpace, densify, timed
-from topology.errors import PathPlanningError
+from planner.sampling import densify, timed, verify
+from planner.space import MotionSpace
+from topology.errors import PathPlanningError, StructureError
 from topology.parts import Port
 
 __all__ = [
+    "PART_MM",
     "PreparedTransition",
+    "drop_parted",
     "finish_transition",
     "plan_densified",
     "prepare_transition",
     "realize_transition",
 ]
 
-_PART_MM = 20.0  # released faces this far apart have parted
+#: Released faces farther apart than this have parted (the simulator's closure tolerance).
+PART_MM = 3.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,10 +80,12 @@ def prepare_transition(
         (mover, CONNECTOR_INDEX[spec.mover_connector]),
         (target, CONNECTOR_INDEX[spec.target_connector]),
     )
-    mating = (ends[0][0], ends[0][1], ends[1][0], ends[1][1])
-    touching = state.touching_faces()
+    extra = [*state.touching, spec.connection]
     modules = path_modules(model, mover, target, max_path_modules)
-    contact = MotionSpace(model, state.poses, modules, [*touching, mating])
+    try:
+        contact = MotionSpace(model, state.poses, modules, extra)
+    except StructureError:
+        return None  # a face of the new connection is still held by a released one
     if contact.dim == 0 or not passes_condition_2(ctx, state, contact, spec):
         return None
     q_axis = axis_start(ctx, state, contact, ends)
@@ -92,19 +99,20 @@ def prepare_transition(
     q_pre = solve_face(ctx, contact, ends, deflection, gap, q_contact).q
     if q_pre is None:
         return None
+    approach = densify(
+        contact, np.array([q_pre, q_contact]), max_step_rad=ctx.settings.motion.max_step_rad
+    )
     try:
-        approach = densify(
-            contact, np.array([q_pre, q_contact]), max_step_rad=ctx.settings.motion.max_step_rad
-        )
+        verify(contact, approach)
     except PathPlanningError:
         return None
     after = _after(state, spec, contact.poses(q_contact))
+    if after is None:
+        return None
     centres0, _ = model.frames(state.poses)
     now = float(np.linalg.norm(centres0[mover] - centres0[target]))
     keep = min(2 * model.L_mm + gap - 0.5, now - 0.1)
-    free = MotionSpace(
-        model, state.poses, modules, [*touching, mating], min_centre_mm={(mover, target): keep}
-    )
+    free = MotionSpace(model, state.poses, modules, extra, min_centre_mm={(mover, target): keep})
     moving = tuple(topo.module_ids[m] for m in contact.moving)
     return PreparedTransition(spec, state, after, free, approach, moving)
 
@@ -121,7 +129,7 @@ def finish_transition(ctx: PlanContext, prepared: PreparedTransition) -> StepDra
     except PathPlanningError:
         return None
     full = np.vstack([path, prepared.approach[1:]])
-    times, slg = timed(prepared.free, full, 0.0, ctx.settings.motion)
+    times, slg = timed(prepared.free, full, ctx.settings.motion)
     return StepDraft(
         kind="transition",
         module_ids=prepared.moving,
@@ -171,9 +179,12 @@ def plan_densified(ctx: PlanContext, space: MotionSpace, q_goal: FloatArray) -> 
             seed=ctx.ompl_seed(),
             budget=ctx.budget,
             stats=ctx.stats,
+            valid_batch=space.valid_batch,
         )
+        dense = densify(space, path, max_step_rad=settings.motion.max_step_rad)
         try:
-            return densify(space, path, max_step_rad=settings.motion.max_step_rad)
+            verify(space, dense)
+            return dense
         except PathPlanningError:
             if attempt == 1:
                 raise
@@ -181,8 +192,8 @@ def plan_densified(ctx: PlanContext, space: MotionSpace, q_goal: FloatArray) -> 
     raise AssertionError("unreachable")  # pragma: no cover
 
 
-def _after(state: PlanState, spec: TransitionSpec, poses: FloatArray) -> PlanState:
-    """The state after the connection is made and M_P released."""
+def _after(state: PlanState, spec: TransitionSpec, poses: FloatArray) -> PlanState | None:
+    """The state after the connection is made and M_P released (None: bodies too near)."""
     model = state.model
     slg = model.slg_of(poses)
     configuration = state.configuration.with_joint_states(slg)
@@ -193,20 +204,26 @@ def _after(state: PlanState, spec: TransitionSpec, poses: FloatArray) -> PlanSta
     # faces mated again are no longer merely touching
     still = {c for c in state.touching if not made.intersection(c.ports)}
     new = PlanState(configuration, frozenset({*still, released}))
-    return _drop_parted(new)
+    return drop_parted(new)
 
 
-def _drop_parted(state: PlanState) -> PlanState:
-    """Forget released faces that have moved apart."""
+def drop_parted(state: PlanState) -> PlanState | None:
+    """Forget released faces that a motion has parted (as the simulator does).
+
+    Faces more than ``PART_MM`` apart are no longer exempt from collision tests; None
+    when their bodies are then too near (the motion left them neither mated nor clear).
+    """
     if not state.touching:
         return state
-    _, conn_T = state.model.frames(state.poses)
+    centre_T, conn_T = state.model.frames_full(state.poses)
     keep = set()
     for conn in state.touching:
         fa = state.model.port_frame(conn_T, conn.a)
         fb = state.model.port_frame(conn_T, conn.b)
-        if np.linalg.norm(fa[:3, 3] - fb[:3, 3]) < _PART_MM:
+        if np.linalg.norm(fa[:3, 3] - fb[:3, 3]) <= PART_MM:
             keep.add(conn)
     if len(keep) == len(state.touching):
         return state
+    if not Collider(state.topology, keep).free(centre_T[None], conn_T[None])[0]:
+        return None
     return PlanState(state.configuration, frozenset(keep))

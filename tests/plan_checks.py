@@ -4,8 +4,8 @@ It re-derives the geometry with plain numpy (kinematics.module's frames along th
 topology's spanning tree, not the planner's compiled kernel) and checks every
 waypoint: shapes, constraints, loops closed, no collision (the simulator's body
 model), SLG steps and rates; at every connection the faces aligned and the claimed
-deflection; at the end the goal's topology. This is not the simulator replay (that
-is kinematics.replay); it is the planner checking itself.
+deflection; at the end the goal's topology. This is not the simulator replay
+(kinematics.replay, which the tests also run); it is the planner checking itself.
 """
 
 from __future__ import annotations
@@ -14,12 +14,13 @@ import math
 
 import numpy as np
 
+from kinematics.assembly import forward_kinematics
+from kinematics.collision import find_collisions
 from kinematics.constants import CONNECTOR_INDEX, TABLE_I
 from kinematics.constraints import valid_poses
 from kinematics.module import connector_frames, slg_to_pose
 from kinematics.motion import DEFAULT_MOTION, MotionModel
-from planner.bodies import SIMULATOR_BODY, CollisionQuery
-from topology import Configuration, Port, Topology, same_topology
+from topology import Configuration, Connection, Port, Topology, same_topology
 from topology.convert import configuration_from_document
 from topology.document import document_from_data
 from topology.plan import PlanDocument
@@ -99,20 +100,21 @@ def _check_state(
     configuration: Configuration, touching: set[tuple[Port, Port]], where: str
 ) -> np.ndarray:
     topo = configuration.topology
-    poses, centres, frames = world(configuration)
+    poses, _, frames = world(configuration)
     assert np.all(valid_poses(poses)), f"{where}: a module breaks a constraint"
-    faces = []
     for conn in topo.connections:
-        if conn.a.is_dock or conn.b.is_dock:
-            continue
-        faces.append(_indices(topo, conn.a, conn.b))
-        if conn.locked:
+        if conn.locked and not conn.a.is_dock and not conn.b.is_dock:
             pos, axis, twist = face_errors(topo, frames, conn.a, conn.b, conn.deflection_rad)
             assert pos < 1e-3 and max(axis, twist) < 1e-5, f"{where}: {conn} opened ({pos} mm)"
-    faces += [_indices(topo, a, b) for a, b in touching]
-    query = CollisionQuery.all_pairs(len(topo.module_ids), faces, SIMULATOR_BODY)
-    hit = query.first_hit(centres, frames)
-    assert hit is None, f"{where}: collision {hit}"
+    used = {p for c in topo.connections for p in c.ports}
+    extra = tuple(
+        Connection(a, b, 0, locked=False) for a, b in touching if a not in used and b not in used
+    )
+    exempt = configuration.with_topology(
+        Topology(topo.module_ids, topo.docks, (*topo.connections, *extra))
+    )
+    contacts = find_collisions(forward_kinematics(exempt))
+    assert not contacts, f"{where}: {contacts[0]}"
     return frames
 
 

@@ -1,0 +1,91 @@
+"""Collision tests of the planner: the project's body model, with a planning margin.
+
+The planner tests bodies with :mod:`kinematics.collision` (connector pucks and SLG
+band capsules), the model the simulator replays every plan against, fed with the
+planner's own forward kinematics. It plans with a clearance the replay does not need:
+:data:`PLANNING_BODY` counts bodies nearer than ``PLANNING_CLEARANCE_MM`` (and
+elements that near the base plane) as colliding, where the simulator allows contact
+up to 0.1 mm of overlap.
+
+Exempt faces: every connection of the topology, released faces that still touch, and
+the faces about to be mated (``extra`` connections).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import replace
+from typing import Final
+
+import numpy as np
+
+from kinematics._types import BoolArray, Frames
+from kinematics.alignment import measure_alignment
+from kinematics.assembly import AssemblyPose
+from kinematics.collision import DEFAULT_BODY, BodyModel, collision_free
+from topology.configuration import Configuration, Topology
+from topology.errors import StructureError
+from topology.parts import Connection
+
+__all__ = ["PLANNING_BODY", "PLANNING_CLEARANCE_MM", "Collider"]
+
+PLANNING_CLEARANCE_MM: Final = 1.0
+PLANNING_BODY: Final = replace(DEFAULT_BODY, tolerance_mm=-PLANNING_CLEARANCE_MM)
+
+
+class Collider:
+    """Collision-free test of joint states of one topology.
+
+    Args:
+        topology: the assembly's topology.
+        extra: further mated faces (released but touching, about to be made).
+        body: the body model (default with the planning clearance).
+
+    Raises:
+        StructureError: an extra connection uses a connector twice or joins two
+            modules already joined (no such state can be planned).
+    """
+
+    def __init__(
+        self,
+        topology: Topology,
+        extra: Iterable[Connection] = (),
+        body: BodyModel = PLANNING_BODY,
+    ) -> None:
+        conns = list(topology.connections)
+        for conn in extra:
+            if conn not in conns:
+                conns.append(conn)
+        exempt = Topology(topology.module_ids, topology.docks, tuple(conns))
+        n = len(topology.module_ids)
+        self._configuration = Configuration(exempt, np.full((n, 6), 2.0))
+        self._n = n
+        self.body = body
+        one = np.eye(4)
+        self._closure = measure_alignment(one, one)
+
+    def free(self, centre_T: Frames, conn_T: Frames) -> BoolArray:
+        """True where nothing collides; frames (..., N, 4, 4) and (..., N, 4, 4, 4)."""
+        batch = centre_T.shape[:-3]
+        pose = AssemblyPose(
+            self._configuration,
+            centre_T,
+            conn_T,
+            np.zeros((*batch, self._n, 5)),
+            np.zeros((*batch, self._n)),
+            self._closure,
+        )
+        return collision_free(pose, body=self.body)
+
+
+def collider_or_none(
+    topology: Topology, extra: Iterable[Connection], body: BodyModel = PLANNING_BODY
+) -> Collider | None:
+    """A :class:`Collider`, or None when the extra faces cannot all be mated at once."""
+    try:
+        return Collider(topology, extra, body)
+    except StructureError:
+        return None
+
+
+__all__ += ["collider_or_none"]
