@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -141,6 +142,22 @@ def test_estop_stops_everything(client: TestClient) -> None:
     robot = client.get("/robot").json()["configuration"]
     done = wait_final(client, _execute(client, _plan(client, robot, moved_goal(3.0))))
     assert done["status"] == "succeeded", done["error"]
+
+
+def test_concurrent_robot_reads_all_succeed(client: TestClient) -> None:
+    results: list[dict[str, Any]] = []
+
+    def read() -> None:
+        for _ in range(5):
+            results.append(client.get("/robot").json())
+
+    threads = [threading.Thread(target=read) for _ in range(6)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert len(results) == 30
+    assert all(m["ok"] for r in results for m in r["modules"].values())
 
 
 def test_robot_routes_need_the_token(client: TestClient) -> None:

@@ -67,6 +67,9 @@ class BridgeRobot:
         self._server = server
         self._settings = settings or ExecutionSettings()
         self._lock = threading.Lock()
+        # One command at a time per link: reads, the start of an execution and the
+        # confirmation of a stop take turns (the executor then owns its links).
+        self._io = threading.Lock()
         self._running: dict[str, PlanExecutor] = {}  # module id -> its executor
         self._last: dict[str, ModuleReading] = {}
         self._down: dict[str, str] = {}
@@ -100,6 +103,10 @@ class BridgeRobot:
     # ------------------------------------------------------------- reading
     def read(self) -> dict[str, ModuleReading]:
         """Idle modules are read now; a module in an execution gives its last reading."""
+        with self._io:
+            return self._read()
+
+    def _read(self) -> dict[str, ModuleReading]:
         with self._lock:
             busy = set(self._running)
             last = dict(self._last)
@@ -139,8 +146,6 @@ class BridgeRobot:
         """Run ``plan`` with the bridge's executor; every journal entry goes to ``on_step``."""
         executable = parse_plan(plan, source="plan")
         clients = {m: self._clients[m] for m in executable.module_ids}
-        for client in clients.values():
-            client.clear_faults()  # a previous emergency stop or dead-man trip
 
         def on_event(entry: JournalEntry) -> None:
             data = entry.to_json()
@@ -148,9 +153,13 @@ class BridgeRobot:
             on_step(data)
 
         executor = PlanExecutor(executable, clients, settings=self._settings, on_event=on_event)
-        with self._lock:
-            for module_id in clients:
-                self._running[module_id] = executor
+        with self._io:  # no read is in flight on these links from here on
+            for client in clients.values():
+                client.clear_faults()  # a previous emergency stop or dead-man trip
+            with self._lock:
+                for module_id in clients:
+                    self._running[module_id] = executor
+
         done = threading.Event()
         watcher = threading.Thread(
             target=self._watch, args=(executor, should_abort, done), daemon=True
@@ -209,12 +218,18 @@ class BridgeRobot:
         out: dict[str, str | None] = {}
         for module_id, client in sorted(self._clients.items()):
             try:
-                client.link.emergency_stop()
-                if module_id not in busy:
-                    client.estop()  # confirmed by its ACK
+                client.link.emergency_stop()  # now, without waiting for any lock
                 out[module_id] = None
-            except BridgeError as exc:
+            except (BridgeError, OSError) as exc:
                 out[module_id] = str(exc)
+        with self._io:
+            for module_id, client in sorted(self._clients.items()):
+                if module_id in busy or out[module_id] is not None:
+                    continue
+                try:
+                    client.estop()  # confirmed by its ACK
+                except BridgeError as exc:
+                    out[module_id] = str(exc)
         return out
 
     def close(self) -> None:
