@@ -12,7 +12,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from tests.service_doubles import golden_plan, paper_start
-from tests.service_helpers import moved_goal, service_client, wait_final, wait_status
+from tests.service_fixtures import moved_goal, service_client, wait_final, wait_status
 
 TOKEN = "test-token-0123"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}

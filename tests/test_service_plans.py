@@ -9,7 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from tests.service_doubles import SEED_BUG, SEED_CRASH, SEED_NO_PLAN, paper_start
-from tests.service_helpers import plan_request, service_client, wait_final, wait_status
+from tests.service_fixtures import plan_request, service_client, wait_final, wait_status
 
 PROBLEM = "application/problem+json"
 

@@ -18,7 +18,7 @@ from fastapi.testclient import TestClient
 
 from api.service import ServiceSettings, create_app
 from api.service.core_adapters import EXAMPLES, topology_differences
-from tests.service_helpers import wait_final
+from tests.service_fixtures import wait_final
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -21,7 +21,7 @@ import pytest
 
 from api.cli.main import main as modur_main
 from tests.service_doubles import paper_start
-from tests.service_helpers import moved_goal, wait_final, wait_status
+from tests.service_fixtures import moved_goal, wait_final, wait_status
 
 ROOT = Path(__file__).resolve().parent.parent
 TOKEN = "process-token-42"
