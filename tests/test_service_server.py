@@ -175,6 +175,37 @@ def _token_file(tmp_path: Path) -> Path:
     return path
 
 
+def test_serves_real_ports(tmp_path: Path, servers: list[Server]) -> None:
+    """Modules on serial ports, as hardware would be: here ``modur hw sim`` in its own
+    process, each on a pseudo-terminal."""
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "api.cli.main", "hw", "sim", "--modules", "h1,h2"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        assert sim.stdout is not None
+        ports = json.loads(sim.stdout.readline())["ports"]
+        flag = ",".join(f"{m}={p}" for m, p in ports.items())
+        server = Server(tmp_path / "db.sqlite3", "--ports", flag)
+        servers.append(server)
+        health = server.http.get("/health").json()
+        assert health["robot"] == "hardware" and health["modules"] == ["h1", "h2"]
+        robot = server.http.get("/robot").json()
+        assert robot["configuration"] is None and robot["topology_source"] == "unknown"
+        for reading in robot["modules"].values():
+            assert reading["ok"] and all(abs(a - 109.47) < 3.0 for a in reading["slg_deg"])
+        stop = server.http.post("/estop").json()
+        assert stop["stopped"] == ["h1", "h2"] and stop["failed"] == {}
+        code, err = server.stop(signal.SIGTERM)
+        assert code == 0, err
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.wait(timeout=10)
+
+
 def test_refuses_to_listen_beyond_loopback_without_a_token(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
@@ -206,4 +237,3 @@ def test_serve_flags_are_checked(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert "--sim: item 2" in capsys.readouterr().err
     assert modur_main(["serve", "--token-file", str(tmp_path / "none")]) == 2
     assert "--token-file" in capsys.readouterr().err
-    assert json.dumps  # the module's imports stay used
