@@ -160,6 +160,21 @@ def test_concurrent_robot_reads_all_succeed(client: TestClient) -> None:
     assert all(m["ok"] for r in results for m in r["modules"].values())
 
 
+def test_an_emergency_stop_is_never_replayed(client: TestClient) -> None:
+    headers = {**AUTH, "Idempotency-Key": "stop-1"}
+    first = client.post("/estop", headers=headers)
+    second = client.post("/estop", headers=headers)
+    assert first.status_code == second.status_code == 200
+    assert "idempotent-replayed" not in second.headers
+    plan_id = _plan(client, paper_start(), moved_goal(3.0))
+    keyed = {**AUTH, "Idempotency-Key": "run-once"}
+    r1 = client.post("/executions", json={"plan_id": plan_id}, headers=keyed)
+    r2 = client.post("/executions", json={"plan_id": plan_id}, headers=keyed)
+    assert r1.status_code == r2.status_code == 202
+    assert r1.json()["id"] == r2.json()["id"] and r2.headers["idempotent-replayed"] == "true"
+    assert wait_final(client, r1.headers["location"])["status"] == "succeeded"
+
+
 def test_robot_routes_need_the_token(client: TestClient) -> None:
     plan_id = _plan(client, paper_start(), moved_goal(3.0))
     for headers in ({}, {"Authorization": "Bearer wrong-token"}, {"Authorization": "Basic eA=="}):

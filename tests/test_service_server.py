@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -96,6 +97,32 @@ def test_serves_plans_and_events_and_stops_cleanly(tmp_path: Path, servers: list
     code, err = server.stop(signal.SIGTERM)
     assert code == 0, err
     assert "Traceback" not in err
+
+
+def test_sigterm_ends_open_event_streams(tmp_path: Path, servers: list[Server]) -> None:
+    server = Server(tmp_path / "db.sqlite3")
+    servers.append(server)
+    location = _plan(server.http, max_expansions=100_000).headers["location"]
+    wait_status(server.http, location, "running")
+    ended = threading.Event()
+
+    def listen() -> None:
+        with httpx.stream("GET", server.url + location + "/events", timeout=30) as stream:
+            for _ in stream.iter_lines():
+                pass
+        ended.set()
+
+    thread = threading.Thread(target=listen, daemon=True)
+    thread.start()
+    time.sleep(0.5)
+    started = time.monotonic()
+    code, err = server.stop(signal.SIGTERM, timeout_s=15)
+    assert code == 0, err
+    assert time.monotonic() - started < 8.0
+    assert ended.wait(5.0)  # the stream was ended, not cut by a timeout
+    second = Server(tmp_path / "db.sqlite3")  # the plan was asked to stop, not failed
+    servers.append(second)
+    assert second.http.get(location).json()["status"] in ("queued", "running")
 
 
 def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]) -> None:

@@ -108,6 +108,23 @@ def _announce(server: Any, app: Any, url: str, settings: Any) -> None:
     sys.stdout.flush()
 
 
+def _server_class() -> Any:
+    import uvicorn
+
+    class Server(uvicorn.Server):
+        """uvicorn's server; a stop request also ends the open event streams, which
+        would otherwise hold the graceful shutdown until their clients leave."""
+
+        def handle_exit(self, sig: int, frame: Any) -> None:
+            app: Any = self.config.app
+            service = getattr(app.state, "service", None)
+            if service is not None:
+                service.hub.close()
+            super().handle_exit(sig, frame)
+
+    return Server
+
+
 def serve(app: Any, settings: Any, *, log_level: str = "warning") -> int:
     """Run ``app`` on uvicorn at the settings' host and port until SIGINT or SIGTERM.
 
@@ -121,8 +138,13 @@ def serve(app: Any, settings: Any, *, log_level: str = "warning") -> int:
     sock = _bind(settings.host, settings.port)
     host, port = sock.getsockname()[:2]
     url = f"http://{f'[{host}]' if ':' in host else host}:{port}"
-    config = uvicorn.Config(app, log_level=log_level, access_log=log_level in ("debug", "info"))
-    server = uvicorn.Server(config)
+    config = uvicorn.Config(
+        app,
+        log_level=log_level,
+        access_log=log_level in ("debug", "info"),
+        timeout_graceful_shutdown=10,
+    )
+    server = _server_class()(config)
     threading.Thread(target=_announce, args=(server, app, url, settings), daemon=True).start()
     # uvicorn shuts down gracefully on SIGTERM, then raises the signal again for the
     # previous handler: this one, so that a requested stop exits 0.

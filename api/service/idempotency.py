@@ -6,7 +6,8 @@ request's fingerprint (method, path, query, body, credentials) before it is sent
 and a repeat with the same key and fingerprint gets the stored response again
 (``Idempotent-Replayed: true``) without running twice. A repeat while the first is
 still running is a 409; the same key with a different request a 422. A request that
-ended in an error leaves no record, so a retry runs it afresh.
+ended in an error leaves no record, so a retry runs it afresh. ``POST /estop`` is
+never replayed: every emergency stop runs.
 """
 
 from __future__ import annotations
@@ -22,9 +23,11 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from api.service.problems import PROBLEM_TYPE_BASE, SERVICE_CODES
 from api.service.store import Store
 
-__all__ = ["MAX_BODY_BYTES", "IdempotencyMiddleware"]
+__all__ = ["MAX_BODY_BYTES", "NEVER_REPLAYED", "IdempotencyMiddleware"]
 
 MAX_BODY_BYTES = 4 * 1024 * 1024
+# An emergency stop always runs: a retried stop must stop whatever moves now.
+NEVER_REPLAYED = frozenset({"/estop"})
 _KEPT_HEADERS = ("content-type", "location")
 
 
@@ -57,7 +60,7 @@ class IdempotencyMiddleware:
             return
         key = headers.get("idempotency-key")
         store = self._store()
-        if key is None or store is None:
+        if key is None or store is None or scope["path"] in NEVER_REPLAYED:
             await self.app(scope, receive, send)
             return
         if not 1 <= len(key) <= 255 or not key.isprintable():
