@@ -102,8 +102,16 @@ def test_serves_plans_and_events_and_stops_cleanly(tmp_path: Path, servers: list
 def test_sigterm_ends_open_event_streams(tmp_path: Path, servers: list[Server]) -> None:
     server = Server(tmp_path / "db.sqlite3")
     servers.append(server)
+    moving = wait_final(
+        server.http,
+        server.http.post("/plans", json={"start": paper_start(), "goal": moved_goal(20.0)}).headers[
+            "location"
+        ],
+    )
     location = _plan(server.http, max_expansions=100_000).headers["location"]
     wait_status(server.http, location, "running")
+    execution = server.http.post("/executions", json={"plan_id": moving["id"]})
+    wait_status(server.http, execution.headers["location"], "running")
     ended = threading.Event()
 
     def listen() -> None:
@@ -123,6 +131,8 @@ def test_sigterm_ends_open_event_streams(tmp_path: Path, servers: list[Server]) 
     second = Server(tmp_path / "db.sqlite3")  # the plan was asked to stop, not failed
     servers.append(second)
     assert second.http.get(location).json()["status"] in ("queued", "running")
+    stopped = second.http.get(execution.headers["location"]).json()
+    assert stopped["status"] == "interrupted" and "shut down" in stopped["error"]["detail"]
 
 
 def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]) -> None:
