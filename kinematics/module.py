@@ -268,8 +268,8 @@ def slg_to_pose(
     residual = np.sqrt(np.mean((delta - target) ** 2, axis=-1))
     # A shape and its mirror image share all six angles; the robot is built
     # right-handed (eq. 5), so mirror (theta -> -theta) wherever the fit is not.
-    edges = v[..., 1:, :] - v[..., :1, :]  # B - A, C - A, D - A
-    mirrored = np.linalg.det(edges) < 0
+    ab, ac, ad = (v[..., k, :] - v[..., 0, :] for k in (1, 2, 3))
+    mirrored = np.sum(ab * np.cross(ac, ad), axis=-1) < 0  # det[B-A, C-A, D-A]
     pose[..., 2] = np.where(mirrored, -pose[..., 2], pose[..., 2])
     pose[..., 4] = np.where(mirrored, -pose[..., 4], pose[..., 4])
     return wrap_pose(pose), residual

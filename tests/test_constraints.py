@@ -103,7 +103,7 @@ def test_constraints_do_not_depend_on_the_input_connector(pose: np.ndarray, inp:
     v = pose_to_vectors(pose)  # and no three connectors on one great circle
     assume(
         all(
-            abs(np.linalg.det(v[list(t)])) > 1e-6
+            abs(np.dot(v[t[0]], np.cross(v[t[1]], v[t[2]]))) > 1e-6
             for t in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
         )
     )
