@@ -8,11 +8,11 @@ M_P is released. The mover's subtree moves with it. Not offered: a mover on a do
 modules share one connection at most), and a mover whose subtree is held by a loop
 to the rest.
 
-The heuristic counts the goal's module-module connections the topology lacks; a
-transition makes one connection and removes one, so no plan needs fewer transitions
-(admissible and consistent). Matching up to renaming compares signatures (the two
-connector names and the deflection), which renaming cannot change; exact matching
-compares the connections themselves.
+The heuristics (:class:`GoalMeasure`) count what the topology lacks of the goal:
+connections (a transition makes one) and module signatures (a transition changes
+three modules); both are lower bounds of the transitions left. Matching up to
+renaming compares what renaming cannot change (connector names, deflections, docks);
+exact matching compares the connections themselves.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from topology.parts import Connection, Connector, Port
 __all__ = [
     "GoalMeasure",
     "Match",
+    "TopologyCounts",
     "TransitionSpec",
     "apply_transition",
     "transition_candidates",
@@ -149,8 +150,25 @@ def _module_connections(topology: Topology) -> list[Connection]:
     return [c for c in topology.connections if not c.a.is_dock and not c.b.is_dock and c.locked]
 
 
+@dataclass(frozen=True)
+class TopologyCounts:
+    """What the heuristics count in one topology (see :class:`GoalMeasure`)."""
+
+    connections: Counter[Hashable]
+    signatures: dict[str, tuple[Hashable, ...]]
+    signature_counts: Counter[Hashable]
+
+
 class GoalMeasure:
-    """The heuristic towards one goal topology, and the goal test.
+    """The heuristics towards one goal topology, and the goal test.
+
+    Two lower bounds of the transitions left, both admissible: the goal connections the
+    topology lacks (a transition makes one), and a third of the goal *module
+    signatures* it lacks, rounded up (a transition changes the signatures of three
+    modules: the mover, M_P and M_R). A module's signature lists its locked
+    connections: its connector, the other end (a dock's id, or a module: by id only
+    for exact matching), the other connector and the deflection. The heuristic is the
+    larger bound; the count of missing signatures also breaks ties.
 
     Args:
         goal: the goal topology.
@@ -161,22 +179,72 @@ class GoalMeasure:
         self.goal = goal
         self.match = match
         self._code = _signature if match == "renaming" else _exact
-        self._goal_counts = Counter(self._code(c) for c in _module_connections(goal))
+        goal_counts = self.counts(goal)
+        self._goal_counts = goal_counts.connections
+        self._goal_signatures = goal_counts.signature_counts
         self._goal_key = goal.canonical_key if match == "renaming" else None
 
-    def counts(self, topology: Topology) -> Counter[Hashable]:
-        return Counter(self._code(c) for c in _module_connections(topology))
+    def _end(self, own: str, other: Port, quarters: int) -> Hashable:
+        """One entry of a module signature: a connection seen from connector ``own``."""
+        if other.is_dock:
+            partner = f"dock:{other.node}"
+        else:
+            partner = other.node if self.match == "exact" else ""
+        return (own, partner, other.connector or "", quarters)
+
+    def counts(self, topology: Topology) -> TopologyCounts:
+        """The counts of ``topology`` (connections and module signatures)."""
+        ends: dict[str, list[Hashable]] = {m: [] for m in topology.module_ids}
+        for c in topology.connections:
+            if not c.locked:
+                continue
+            for end, other in ((c.a, c.b), (c.b, c.a)):
+                if not end.is_dock:
+                    ends[end.node].append(
+                        self._end(str(end.connector), other, c.deflection_quarters)
+                    )
+        signatures = {m: tuple(sorted(v, key=repr)) for m, v in ends.items()}
+        return TopologyCounts(
+            Counter(self._code(c) for c in _module_connections(topology)),
+            signatures,
+            Counter(signatures.values()),
+        )
 
     def heuristic(self, topology: Topology) -> int:
-        """Goal connections ``topology`` lacks (a lower bound of the transitions left)."""
-        return _missing(self._goal_counts, self.counts(topology))
+        """The larger lower bound of the transitions left (see the class docstring)."""
+        c = self.counts(topology)
+        missing = _missing(self._goal_signatures, c.signature_counts)
+        return max(_missing(self._goal_counts, c.connections), -(-missing // 3))
 
-    def child_heuristic(self, counts: Counter[Hashable], spec: TransitionSpec) -> int:
-        """The heuristic after ``spec``, from the parent's connection ``counts``."""
-        after = counts.copy()
+    def child_measures(self, counts: TopologyCounts, spec: TransitionSpec) -> tuple[int, int]:
+        """(heuristic, missing module signatures) after ``spec``, from the parent's counts."""
+        after = counts.connections.copy()
         after[self._code(spec.released)] -= 1
         after[self._code(spec.connection)] += 1
-        return _missing(self._goal_counts, after)
+        h_conn = _missing(self._goal_counts, after)
+        q_old, q_new = spec.released_quarters, spec.deflection_quarters
+        mover_in = Port(spec.mover, spec.mover_input)
+        mover_new = Port(spec.mover, spec.mover_connector)
+        target_new = Port(spec.target, spec.target_connector)
+        parent = str(spec.parent.node)
+        sig = counts.signatures
+        changed = {
+            spec.mover: _swap(
+                sig[spec.mover],
+                self._end(spec.mover_input, spec.parent, q_old),
+                self._end(spec.mover_connector, target_new, q_new),
+            ),
+            parent: _swap(sig[parent], self._end(str(spec.parent.connector), mover_in, q_old)),
+            spec.target: _swap(
+                sig[spec.target], None, self._end(spec.target_connector, mover_new, q_new)
+            ),
+        }
+        sigs = counts.signature_counts.copy()
+        for module, ends in changed.items():
+            sigs[sig[module]] -= 1
+            sigs[tuple(sorted(ends, key=repr))] += 1
+        missing = _missing(self._goal_signatures, sigs)
+        return max(h_conn, -(-missing // 3)), missing
 
     def key(self, topology: Topology) -> Hashable:
         """Equal for topologies the search must treat as one node."""
@@ -188,6 +256,17 @@ class GoalMeasure:
         if self.match == "renaming":
             return topology.canonical_key == self._goal_key
         return topology == self.goal
+
+
+def _swap(
+    ends: tuple[Hashable, ...], remove: Hashable | None, add: Hashable | None = None
+) -> list[Hashable]:
+    out = list(ends)
+    if remove is not None:
+        out.remove(remove)
+    if add is not None:
+        out.append(add)
+    return out
 
 
 def _missing(goal: Counter[Hashable], have: Counter[Hashable]) -> int:

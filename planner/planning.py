@@ -114,10 +114,11 @@ def _expand(measure: GoalMeasure) -> Callable[[_Node], Iterator[Candidate[Transi
         _, conn_T = model.frames(state.poses)
         topo = state.topology
         for spec in transition_candidates(model):
-            h = measure.child_heuristic(counts, spec)
+            h, missing = measure.child_measures(counts, spec)
             a = model.port_frame(conn_T, Port(spec.mover, spec.mover_connector))
             b = model.port_frame(conn_T, Port(spec.target, spec.target_connector))
-            hint = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+            # ties: fewer missing module signatures first, then the nearer faces
+            hint = 1e4 * missing + float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
             goal = h == 0 and measure.is_goal(apply_transition(topo, spec))
             yield Candidate(action=spec, cost=1.0, heuristic=float(h), hint=hint, goal_hint=goal)
 
