@@ -104,8 +104,8 @@ def replay(
     max_step_rad: float = DEFAULT_MAX_STEP_RAD,
     tolerances: ReplayTolerances = DEFAULT_TOLERANCES,
     body: BodyModel = DEFAULT_BODY,
-    up_to_renaming: bool = True,
-    goal_joint_states: tuple[str, ...] = ("*",),
+    up_to_renaming: bool | None = None,
+    goal_joint_states: tuple[str, ...] | None = None,
     geometry: ModuleGeometry = TABLE_I,
 ) -> ReplayReport:
     """Replay ``plan`` and report, per step, ok or the first violation.
@@ -117,9 +117,11 @@ def replay(
         max_step_rad: largest SLG change between two samples (> 0).
         tolerances: closure, alignment, rate slack, goal tolerances.
         body: the collision body model (:mod:`kinematics.collision`).
-        up_to_renaming: compare the final state with the goal up to renaming modules.
+        up_to_renaming: compare the final state with the goal up to renaming modules;
+            ``None`` (the default): as the plan's ``goal_match`` claims, else True.
         goal_joint_states: goal module ids whose joint states the final state must
-            have; ``("*",)`` all (the default), ``()`` none (the topology alone).
+            have; ``("*",)`` all, ``()`` none (the topology alone); ``None`` (the
+            default): as the plan's ``goal_match`` claims, else all.
 
     Returns:
         A :class:`ReplayReport`; ``report.ok`` is True when nothing is wrong.
@@ -140,6 +142,11 @@ def replay(
         body=body,
         geometry=geometry,
     )
+    claim = plan.goal_match
+    if up_to_renaming is None:
+        up_to_renaming = claim is None or claim.match == "renaming"
+    if goal_joint_states is None:
+        goal_joint_states = ("*",) if claim is None else tuple(claim.joint_states)
     goal = load_configuration(plan.goal, where="goal")
     unknown = sorted(set(goal_joint_states) - {"*"} - set(goal.module_ids))
     if unknown:
@@ -160,7 +167,13 @@ def replay(
             last.index, last.kind, last.t_start_s, last.t_end_s, last.samples, reached
         )
     return ReplayReport(
-        start, tuple(steps), CheckResult(reached), sim.state.module_ids, tuple(sim.trace)
+        start,
+        tuple(steps),
+        CheckResult(reached),
+        sim.state.module_ids,
+        tuple(sim.trace),
+        goal_match="renaming" if up_to_renaming else "exact",
+        goal_joint_states=tuple(goal_joint_states),
     )
 
 

@@ -198,6 +198,10 @@ class ReplayReport:
     goal: CheckResult
     module_ids: tuple[str, ...]
     trace: tuple[TraceSegment, ...] = field(default=(), repr=False)
+    #: what the final state was held to: "renaming" or "exact", and the goal modules
+    #: whose joint states had to match (``("*",)`` all, ``()`` the topology alone)
+    goal_match: str = "renaming"
+    goal_joint_states: tuple[str, ...] = ("*",)
 
     @property
     def ok(self) -> bool:
@@ -220,5 +224,9 @@ class ReplayReport:
             "start": self.start.to_json(),
             "steps": [s.to_json() for s in self.steps],
             "goal": self.goal.to_json(),
+            "goal_checked": {
+                "match": self.goal_match,
+                "joint_states": list(self.goal_joint_states),
+            },
             "duration_s": round(self.duration_s, 6),
         }

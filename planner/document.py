@@ -16,7 +16,14 @@ from planner.context import StepDraft
 from topology.configuration import Configuration
 from topology.convert import configuration_to_document
 from topology.parts import Connection
-from topology.plan import ConnectionChange, ConnectorRef, PlanDocument, PlanStep, Waypoint
+from topology.plan import (
+    ConnectionChange,
+    ConnectorRef,
+    GoalMatch,
+    PlanDocument,
+    PlanStep,
+    Waypoint,
+)
 from topology.units import rad_to_deg
 
 __all__ = ["build_document", "configuration_data"]
@@ -69,6 +76,7 @@ def build_document(
     stats: dict[str, Any],
     seed: int,
     motion: MotionModel = DEFAULT_MOTION,
+    goal_match: GoalMatch | None = None,
 ) -> PlanDocument:
     """The plan document of ``drafts`` from ``start`` to ``goal``."""
     steps: list[PlanStep] = []
@@ -84,4 +92,5 @@ def build_document(
         steps=steps,
         stats=stats,
         seed=seed,
+        goal_match=goal_match,
     )

@@ -36,7 +36,7 @@ from topology.canonical import module_mapping
 from topology.configuration import Configuration, Topology
 from topology.errors import InvalidProblem, NoPlanFound
 from topology.parts import Connection, Port
-from topology.plan import PlanDocument
+from topology.plan import GoalMatch, PlanDocument
 
 __all__ = ["plan"]
 
@@ -91,7 +91,10 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
         raise InvalidProblem("the start and the goal have different docks", ["docks differ"])
     unknown = [m for m in options.goal_joint_states if m not in goal.module_ids]
     if unknown and tuple(options.goal_joint_states) != ALL_MODULES:
-        raise InvalidProblem("goal_joint_states names unknown modules", [f"unknown: {unknown}"])
+        raise InvalidProblem(
+            f"goal_joint_states names modules the goal does not have: {unknown}",
+            [f"goal_joint_states: no goal module {m!r}" for m in unknown],
+        )
     s_top, _ = _without_released(start.topology)
     g_top, _ = _without_released(goal.topology)
     if _dock_signature(s_top, exact) != _dock_signature(g_top, exact):
@@ -229,6 +232,13 @@ def plan(
         ompl_planner=options.ompl_planner,
         match=options.match,
     )
+    claim = GoalMatch(match=options.match, joint_states=list(options.goal_joint_states))
     return build_document(
-        start, goal, drafts, stats=summary, seed=options.seed, motion=settings.motion
+        start,
+        goal,
+        drafts,
+        stats=summary,
+        seed=options.seed,
+        motion=settings.motion,
+        goal_match=claim,
     )

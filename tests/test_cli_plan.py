@@ -107,3 +107,27 @@ def test_unreadable_input_exits_2(files: Path, write: str | None, message: str) 
 def test_unknown_ompl_planner_is_a_usage_error(files: Path) -> None:
     out = run(["plan", "start.json", "goal.json", "-o", "p.json", "--ompl-planner", "Foo"], files)
     assert out.returncode == 2 and "RRTConnect" in out.stderr
+
+
+@pytest.mark.parametrize(("goal_joints", "claimed"), [(None, []), ("all", ["*"])])
+def test_a_plan_replays_valid_held_to_what_it_claims(
+    files: Path, goal_joints: str | None, claimed: list[str]
+) -> None:
+    args = ["plan", "start.json", "goal.json", "-o", "p.json", "--seed", "3"]
+    out = run([*args, "--goal-joints", goal_joints] if goal_joints else args, files)
+    assert out.returncode == 0, out.stderr
+    doc = json.loads((files / "p.json").read_text())
+    assert doc["goal_match"] == {"match": "renaming", "joint_states": claimed}
+    replayed = run(["replay", "p.json", "--json"], files)
+    assert replayed.returncode == 0, replayed.stdout
+    report = json.loads(replayed.stdout)
+    assert report["ok"] and report["goal_checked"]["joint_states"] == claimed
+    table = run(["replay", "p.json"], files)
+    held = "no goal joint state" if not claimed else "every goal joint state"
+    assert table.returncode == 0 and held in table.stdout
+
+
+def test_goal_joints_naming_an_unknown_module_exits_1(files: Path) -> None:
+    out = run(["plan", "start.json", "goal.json", "-o", "p.json", "--goal-joints", "M_Z"], files)
+    assert out.returncode == 1 and "'M_Z'" in out.stderr
+    assert not (files / "p.json").exists()

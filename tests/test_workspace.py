@@ -162,9 +162,7 @@ def _centre_poses(grid: SphereGrid, phi_a: float, b: tuple[float, float]) -> np.
 _phi_a = st.floats(-math.pi / 6, math.radians(85))
 # Not exactly at a pole: there the arc to D is a half circle in no particular plane and
 # whether it crosses another arc is rounding noise (docs/model.md keeps a margin to 180).
-_position = st.tuples(
-    st.floats(-math.pi / 2 + 1e-6, math.pi / 2 - 1e-6), st.floats(0, 2 * math.pi)
-)
+_position = st.tuples(st.floats(-math.pi / 2 + 1e-6, math.pi / 2 - 1e-6), st.floats(0, 2 * math.pi))
 
 
 @given(_phi_a, _position, st.sampled_from([ConstraintLimits(), NO_CENTRE]))

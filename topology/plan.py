@@ -15,7 +15,13 @@ or the robot reads (the shape is a contract; extend it, never rename it).
                     "deflection_deg": 0 | 90 | 180 | 270},      # transitions only
         "release": {"modules": [id1, id2], "connectors": [c1, c2],
                     "deflection_deg": ...}}, ...],                # transitions only
-     "stats": {...}, "seed": 0}
+     "stats": {...}, "seed": 0,
+     "goal_match": {"match": "renaming" | "exact", "joint_states": [ids] | ["*"]}}
+
+``goal_match`` (optional) says what the plan claims to reach: the goal's topology up to
+renaming modules or by module id, and the joint states of the goal modules listed
+(``["*"]`` all, ``[]`` none: the topology alone). A simulator verifies that claim by
+default; a plan without it is held to the whole goal (every joint state).
 
 Times ``t_s`` count from the start of the plan and never decrease. Every waypoint
 lists the SLG angles (degrees, physical order AB..CD) of every module that moves in
@@ -36,6 +42,7 @@ __all__ = [
     "PLAN_VERSION",
     "ConnectionChange",
     "ConnectorRef",
+    "GoalMatch",
     "PlanDocument",
     "PlanStep",
     "Waypoint",
@@ -99,6 +106,22 @@ class PlanStep(_Strict):
         return self
 
 
+class GoalMatch(_Strict):
+    """What a plan claims to reach of its goal."""
+
+    match: Literal["renaming", "exact"] = "renaming"
+    joint_states: list[str] = Field(default_factory=lambda: ["*"])
+
+    @field_validator("joint_states")
+    @classmethod
+    def _ids(cls, value: list[str]) -> list[str]:
+        if "*" in value and value != ["*"]:
+            raise ValueError('joint_states is ["*"] (all) or a list of module ids, not both')
+        if any(not m for m in value):
+            raise ValueError("joint_states: a module id is empty")
+        return value
+
+
 class PlanDocument(_Strict):
     version: Literal[1] = PLAN_VERSION
     start: dict[str, Any]
@@ -106,6 +129,7 @@ class PlanDocument(_Strict):
     steps: list[PlanStep]
     stats: dict[str, Any] = Field(default_factory=dict)
     seed: int | None = None
+    goal_match: GoalMatch | None = None
 
     @model_validator(mode="after")
     def _times_increase(self) -> PlanDocument:

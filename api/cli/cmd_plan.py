@@ -60,6 +60,13 @@ def register(sub: Any) -> None:
         default="renaming",
         help="match the goal up to renaming modules (default) or by module id",
     )
+    parser.add_argument(
+        "--goal-joints",
+        metavar="none|all|ID,...",
+        default="none",
+        help="goal modules whose joint states (from GOAL) the plan must also reach: none "
+        "(default: the topology alone), all, or a comma-separated list of goal module ids",
+    )
     parser.set_defaults(func=run)
 
 
@@ -81,6 +88,7 @@ def read_configuration(path: str, *, what: str) -> Configuration:
 
 
 def run(args: argparse.Namespace) -> int:
+    from api.cli.cmd_replay import goal_joints_arg
     from planner import PlanOptions, plan  # OMPL and the search load only to plan
 
     start = read_configuration(args.start, what="start")
@@ -92,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         max_expansions=args.max_expansions,
         match=args.match,
+        goal_joint_states=goal_joints_arg(args.goal_joints, flag="--goal-joints") or (),
     )
     document = plan(start, goal, options)
     text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"

@@ -15,7 +15,7 @@ from topology.errors import InputError
 from topology.plan import PlanDocument
 from topology.units import deg_to_rad, rad_to_deg
 
-__all__ = ["add_replay_flags", "register", "replay_from_args", "run"]
+__all__ = ["add_replay_flags", "goal_joints_arg", "register", "replay_from_args", "run"]
 
 
 def register(sub: Any) -> None:
@@ -52,26 +52,32 @@ def add_replay_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--exact-names",
         action="store_true",
-        help="compare the final state with the goal by module id, not up to renaming",
+        default=None,
+        help="compare the final state with the goal by module id, not up to renaming "
+        "(default: as the plan's goal_match says, else up to renaming)",
     )
     parser.add_argument(
         "--goal-joints",
         metavar="all|none|ID,...",
-        default="all",
-        help="goal modules whose joint states the plan must reach: all (default), none "
-        "(the topology alone), or a comma-separated list of goal module ids",
+        default=None,
+        help="goal modules whose joint states the plan must reach: all, none (the "
+        "topology alone), or a comma-separated list of goal module ids (default: what "
+        "the plan's goal_match claims; all when it claims nothing)",
     )
     add_limit_flags(parser)
 
 
-def _goal_joints(value: str) -> tuple[str, ...]:
+def goal_joints_arg(value: str | None, *, flag: str = "--goal-joints") -> tuple[str, ...] | None:
+    """``all`` -> ("*",), ``none`` -> (), ``m1,m2`` -> ids; None stays None."""
+    if value is None:
+        return None
     if value == "all":
         return ("*",)
     if value == "none":
         return ()
     ids = tuple(x.strip() for x in value.split(",") if x.strip())
     if not ids:
-        raise InputError(f"--goal-joints {value!r}: expected all, none or module ids")
+        raise InputError(f"{flag} {value!r}: expected all, none or module ids")
     return ids
 
 
@@ -86,8 +92,8 @@ def replay_from_args(plan: PlanDocument, args: argparse.Namespace) -> ReplayRepo
         motion=motion,
         limits=limits_from_args(args),
         max_step_rad=deg_to_rad(args.max_step),
-        up_to_renaming=not args.exact_names,
-        goal_joint_states=_goal_joints(args.goal_joints),
+        up_to_renaming=None if args.exact_names is None else not args.exact_names,
+        goal_joint_states=goal_joints_arg(args.goal_joints),
     )
 
 
@@ -101,4 +107,8 @@ def run(args: argparse.Namespace) -> int:
         print_report(out, plan, report, title=f"replay of {args.plan}")
         verdict = "[green]valid[/green]" if report.ok else "[red]violated[/red]"
         out.print(f"plan {verdict}: {len(report.steps)} steps, {report.duration_s:.2f} s")
+        joints = report.goal_joint_states
+        held = "every" if joints == ("*",) else (", ".join(joints) if joints else "no")
+        names = "up to renaming" if report.goal_match == "renaming" else "by module id"
+        out.print(f"goal: the topology {names} and {held} goal joint state(s)")
     return 0 if report.ok else 1
