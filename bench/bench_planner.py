@@ -121,6 +121,10 @@ def main() -> None:
         every[entry["name"]] = runs
         row = summarize(entry, runs)
         print("| " + " | ".join(_cell(row[h]) for h in header) + " |", flush=True)
+    for name, runs in every.items():
+        for seed, run in enumerate(runs):
+            if not run["solved"]:
+                print(f"unsolved: {name} seed {seed} after {run['time_s']:.1f} s: {run['reason']}")
     if args.json:
         print(json.dumps(every, indent=1))
 

@@ -33,7 +33,11 @@ class PlanSettings:
 
     Attributes:
         ompl_planner: the OMPL planner of every motion.
-        motion_time_s: OMPL's time for one motion.
+        motion_checks: OMPL's work for one motion, in states checked (solving; a
+            quarter more for simplifying). Work, not time, ends a motion's search, so
+            that the same seed gives the same plan however busy the machine is.
+        motion_time_s: a wall-clock cap on one motion, a safety net behind
+            ``motion_checks`` (seen here: 10 000-30 000 states checked per second).
         resolution_rad: OMPL's motion-checking step in pose-parameter space.
         ik: effort of inverse kinematics.
         motion: the motion model (SLG rate, connector times, waypoint step).
@@ -46,7 +50,8 @@ class PlanSettings:
     """
 
     ompl_planner: str = "RRTConnect"
-    motion_time_s: float = 2.0
+    motion_checks: int = 80_000
+    motion_time_s: float = 20.0
     resolution_rad: float = math.radians(1.0)
     ik: IkOptions = field(default_factory=IkOptions)
     motion: MotionModel = DEFAULT_MOTION

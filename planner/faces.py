@@ -111,12 +111,16 @@ def solve_face(
     deflection_rad: float | None,
     gap_mm: float,
     q_start: FloatArray,
+    *,
+    wide: bool = False,
 ) -> IkOutcome:
     """Inverse kinematics of one face alignment.
 
     ``deflection_rad=None`` aligns position and axis only (the relaxation shared by
     the four deflections; accepted on alignment alone). Otherwise a solution counts
-    only if it is aligned within the tolerances and valid.
+    only if it is aligned within the tolerances and valid. An approach (``gap_mm > 0``)
+    stays near ``q_start`` (small perturbations, a strong pull to it) unless ``wide``:
+    then it searches as widely as a contact does.
     """
     settings = ctx.settings
     mover, target = ends
@@ -126,7 +130,9 @@ def solve_face(
         target,
         deflection_rad=deflection_rad,
         gap_mm=gap_mm,
-        reg_mm_per_rad=settings.reg_mm_per_rad if gap_mm == 0.0 else 4 * settings.reg_mm_per_rad,
+        reg_mm_per_rad=settings.reg_mm_per_rad
+        if gap_mm == 0.0 or wide
+        else 4 * settings.reg_mm_per_rad,
         q_ref=space.q0 if gap_mm == 0.0 else q_start,
         apart=_apart_pairs(space),
     )
@@ -163,7 +169,7 @@ def solve_face(
         accept=accept,
         rng=ctx.rng(),
         score=score,
-        options=settings.ik if gap_mm == 0.0 else replace(settings.ik, spread_rad=0.1),
+        options=settings.ik if gap_mm == 0.0 or wide else replace(settings.ik, spread_rad=0.1),
         budget=ctx.budget,
         stats=ctx.stats,
     )

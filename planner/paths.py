@@ -61,6 +61,7 @@ def plan_motion(
     stats: RunStats | None = None,
     simplify: bool = True,
     valid_batch: Callable[[FloatArray], npt.NDArray[np.bool_]] | None = None,
+    max_checks: int | None = None,
 ) -> FloatArray:
     """A path of states (n, d) from ``q_start`` to ``q_goal``, every motion valid.
 
@@ -69,7 +70,8 @@ def plan_motion(
         is_valid: True when a state is valid (called by OMPL for every check).
         lower, upper: (d,) bounds of the state space.
         planner: one of :data:`PLANNERS`.
-        time_limit_s: OMPL's time for this motion (also bounded by ``budget``).
+        time_limit_s: OMPL's time for this motion (also bounded by ``budget``); with
+            ``max_checks`` only a safety net.
         resolution_rad: largest step between two states OMPL checks along a motion
             (the Euclidean norm in the state space).
         seed: OMPL's random seed (> 0 is used as is; 0 becomes 1).
@@ -78,6 +80,10 @@ def plan_motion(
         valid_batch: validity of many states (B, d) at once; when given, OMPL checks
             every motion in one call on its states ``resolution_rad`` apart (a motion
             validator) instead of one call per state.
+        max_checks: OMPL's work for this motion, in states checked: solving stops
+            after this many, simplifying after a quarter more. A work budget, unlike a
+            time budget, stops at the same point on a busy machine as on an idle one,
+            so the same seed gives the same path. None: time alone.
 
     Returns:
         (n, d) states, the first ``q_start`` and the last ``q_goal``.
@@ -100,6 +106,7 @@ def plan_motion(
             raise PathPlanningError(f"the motion's {name} state is not valid")
     if stats is None:
         stats = RunStats()
+    checked = [0]
     with stats.timing("ompl"):
         path = _solve(
             start,
@@ -112,12 +119,17 @@ def plan_motion(
             budget,
             simplify,
             valid_batch,
+            max_checks,
+            checked,
         )
+    stats.extra["ompl_states_checked"] = stats.extra.get("ompl_states_checked", 0) + checked[0]
     if budget is not None:
         budget.check()
     if path is None:
+        work = f"{max_checks} states checked" if max_checks is not None else ""
         raise PathPlanningError(
-            f"OMPL {planner} found no collision-free path in {time_limit_s:g} s"
+            f"OMPL {planner} found no collision-free path within "
+            + (f"{work} or {time_limit_s:g} s" if work else f"{time_limit_s:g} s")
         )
     path[0], path[-1] = start, goal
     return path
@@ -134,6 +146,8 @@ def _solve(
     budget: Budget | None,
     simplify: bool,
     valid_batch: Callable[[FloatArray], npt.NDArray[np.bool_]] | None,
+    max_checks: int | None,
+    checked: list[int],
 ) -> FloatArray | None:
     from ompl import base as ob
     from ompl import geometric as og
@@ -152,8 +166,10 @@ def _solve(
         bounds.setHigh(k, float(max(hi[k], lo[k] + 1e-9)))
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
+    # ``checked[0]``: states checked so far, the work budget's meter
 
     def check(state: object) -> bool:
+        checked[0] += 1
         q = np.fromiter((state[k] for k in range(d)), dtype=np.float64, count=d)  # type: ignore[index]
         return bool(is_valid(q))
 
@@ -162,7 +178,7 @@ def _solve(
     extent = max(space.getMaximumExtent(), 1e-9)
     info.setStateValidityCheckingResolution(min(1.0, resolution_rad / extent))
     if valid_batch is not None:
-        validator = _batch_validator(ob, info, d, resolution_rad, valid_batch)
+        validator = _batch_validator(ob, info, d, resolution_rad, valid_batch, checked)
         info.setMotionValidator(validator)
     a, b = space.allocState(), space.allocState()
     for k in range(d):
@@ -170,16 +186,24 @@ def _solve(
     setup.setStartAndGoalStates(a, b)
     setup.setPlanner(getattr(og, planner)(info))
     deadline = time.monotonic() + time_limit_s
+    work_limit = [max_checks]
 
     def stop() -> bool:
+        if work_limit[0] is not None and checked[0] >= work_limit[0]:
+            return True
         return time.monotonic() >= deadline or (budget is not None and budget.expired())
 
     status = setup.solve(ob.PlannerTerminationCondition(stop))
     if not setup.haveExactSolutionPath() or "Exact" not in str(status):
         return None
     if simplify:
-        remaining = max(0.0, min(0.25 * time_limit_s, deadline - time.monotonic()))
-        setup.simplifySolution(remaining if remaining > 0 else 1e-3)
+        if max_checks is not None:
+            work_limit[0] = checked[0] + max(1, max_checks // 4)
+            deadline = time.monotonic() + 0.25 * time_limit_s
+            setup.simplifySolution(ob.PlannerTerminationCondition(stop))
+        else:
+            remaining = max(0.0, min(0.25 * time_limit_s, deadline - time.monotonic()))
+            setup.simplifySolution(remaining if remaining > 0 else 1e-3)
     path = setup.getSolutionPath()
     return np.array(
         [[path.getState(i)[k] for k in range(d)] for i in range(path.getStateCount())],
@@ -198,6 +222,7 @@ def _batch_validator(
     d: int,
     resolution_rad: float,
     valid_batch: Callable[[FloatArray], npt.NDArray[np.bool_]],
+    checked: list[int],
 ) -> Any:
     """An OMPL motion validator that checks a whole motion with one batch call."""
 
@@ -207,6 +232,7 @@ def _batch_validator(
             b = np.fromiter((s2[k] for k in range(d)), dtype=np.float64, count=d)
             n = max(2, int(np.ceil(np.linalg.norm(b - a) / resolution_rad)) + 1)
             q = a + np.linspace(0.0, 1.0, n)[1:, None] * (b - a)
+            checked[0] += n - 1
             return bool(np.all(valid_batch(q)))
 
     return BatchMotionValidator(info)

@@ -92,29 +92,61 @@ def prepare_transition(
     if q_axis is None:
         return None
     deflection = spec.deflection_quarters * math.pi / 2
-    q_contact = solve_face(ctx, contact, ends, deflection, 0.0, q_axis).q
-    if q_contact is None:
+    found = _contact_and_approach(ctx, contact, ends, deflection, q_axis)
+    if found is None:
         return None
-    gap = ctx.settings.approach_mm
-    q_pre = solve_face(ctx, contact, ends, deflection, gap, q_contact).q
-    if q_pre is None:
-        return None
-    approach = densify(
-        contact, np.array([q_pre, q_contact]), max_step_rad=ctx.settings.motion.max_step_rad
-    )
-    try:
-        verify(contact, approach)
-    except PathPlanningError:
-        return None
+    q_contact, approach = found
     after = _after(state, spec, contact.poses(q_contact))
     if after is None:
         return None
     centres0, _ = model.frames(state.poses)
     now = float(np.linalg.norm(centres0[mover] - centres0[target]))
-    keep = min(2 * model.L_mm + gap - 0.5, now - 0.1)
+    keep = min(2 * model.L_mm + ctx.settings.approach_mm - 0.5, now - 0.1)
     free = MotionSpace(model, state.poses, modules, extra, min_centre_mm={(mover, target): keep})
     moving = tuple(topo.module_ids[m] for m in contact.moving)
     return PreparedTransition(spec, state, after, free, approach, moving)
+
+
+def _contact_and_approach(
+    ctx: PlanContext,
+    contact: MotionSpace,
+    ends: tuple[tuple[int, int], tuple[int, int]],
+    deflection: float,
+    q_axis: FloatArray,
+) -> tuple[FloatArray, FloatArray] | None:
+    """The contact state and the checked approach into it, or None.
+
+    The approach state is searched near the contact first, then more widely. A
+    contact that sits against a constraint (backing off along any straight path
+    breaks it) is solved once more, from the best approach state seen: backing off
+    and coming in again finds a contact with room around it.
+    """
+    gap = ctx.settings.approach_mm
+    start = q_axis
+    for _ in range(2):
+        q_contact = solve_face(ctx, contact, ends, deflection, 0.0, start).q
+        if q_contact is None:
+            return None
+        retry = None
+        for wide in (False, True):
+            outcome = solve_face(ctx, contact, ends, deflection, gap, q_contact, wide=wide)
+            retry = outcome.best_q if wide else retry
+            if outcome.q is None:
+                continue
+            approach = densify(
+                contact,
+                np.array([outcome.q, q_contact]),
+                max_step_rad=ctx.settings.motion.max_step_rad,
+            )
+            try:
+                verify(contact, approach)
+            except PathPlanningError:
+                continue
+            return q_contact, approach
+        if retry is None:
+            return None
+        start = retry
+    return None
 
 
 def finish_transition(ctx: PlanContext, prepared: PreparedTransition) -> StepDraft | None:
@@ -180,6 +212,7 @@ def plan_densified(ctx: PlanContext, space: MotionSpace, q_goal: FloatArray) -> 
             budget=ctx.budget,
             stats=ctx.stats,
             valid_batch=space.valid_batch,
+            max_checks=settings.motion_checks,
         )
         dense = densify(space, path, max_step_rad=settings.motion.max_step_rad)
         try:
