@@ -207,6 +207,18 @@ class ExecutionManager:
             error = outcome.error
             if status == "aborted" and self._stopping:
                 status, error = "interrupted", _shutdown_error(execution_id, self._store)
+            elif status in ("failed", "interrupted") and abort.is_set() and not self._stopping:
+                # stopped on request: the devices' reaction to the stop is not the cause
+                status = "aborted"
+                detail = "stopped on request" + (f" ({error['detail']})" if error else "")
+                error = {
+                    **(error or {}),
+                    "type": "https://modur.dev/problems/execution_aborted",
+                    "title": "Execution aborted",
+                    "status": 409,
+                    "detail": detail,
+                    "code": "execution_aborted",
+                }
         except Exception as exc:  # a bridge failure must still end the execution
             _log.exception("execution %s failed", execution_id)
             status, error = "failed", _failure(exc)
@@ -264,11 +276,12 @@ class ExecutionManager:
 
         Returns (modules stopped, modules that failed with why, executions aborted).
         """
-        result = self._robot.estop()
+        # the flags first: an execution that sees its devices stop must know why
         with self._lock:
             aborted = list(self._abort)
             for flag in self._abort.values():
                 flag.set()
+        result = self._robot.estop()
         for execution_id in aborted:
             self._store.request_abort(execution_id)
         stopped = sorted(m for m, why in result.items() if why is None)
