@@ -4,7 +4,8 @@
 
 For each problem: several seeds, each a full ``plan()`` (A*, RRTConnect) replayed by
 the simulator (``kinematics.replay``, the goal's topology); medians of the time, the
-nodes expanded and generated, the plan length and the IK and OMPL shares of the time.
+nodes expanded and generated, the plan length, the plan's motion time (robot seconds)
+and the IK and OMPL shares of the time.
 The first plan of the process (compiled kernels loading from the cache) is timed
 apart and not counted. Targets (docs/benchmarks.md, "Planner"): the paper's
 transition <= 2 s, 6 modules <= 30 s.
@@ -74,7 +75,14 @@ def summarize(entry: dict[str, Any], runs: list[dict[str, Any]]) -> dict[str, An
         "replay_ok": all(r["replay_ok"] for r in solved) if solved else None,
         "median_time_s": statistics.median(r["time_s"] for r in runs),
     }
-    for key in ("nodes_expanded", "nodes_generated", "plan_length", "ik_share", "ompl_share"):
+    for key in (
+        "nodes_expanded",
+        "nodes_generated",
+        "plan_length",
+        "motion_s",
+        "ik_share",
+        "ompl_share",
+    ):
         out[key] = statistics.median(r[key] for r in solved) if solved else None
     return out
 
@@ -109,6 +117,7 @@ def main() -> None:
         "nodes_expanded",
         "nodes_generated",
         "plan_length",
+        "motion_s",
         "ik_share",
         "ompl_share",
         "replay_ok",
