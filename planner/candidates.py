@@ -45,6 +45,8 @@ class TransitionSpec:
 
     ``parent`` is M_P's port the mover leaves, ``mover_input`` the mover's connector
     on it and ``released_quarters`` that connection's deflection (released at the end).
+    ``attempt`` says which alignment to look for: 0 the first, k > 0 another one, after
+    no motion reached the one before.
     """
 
     mover: str
@@ -55,6 +57,7 @@ class TransitionSpec:
     parent: Port
     mover_input: Connector
     released_quarters: int
+    attempt: int = 0
 
     @property
     def connection(self) -> Connection:

@@ -128,6 +128,17 @@ def _expand(measure: GoalMeasure) -> Callable[[_Node], Iterator[Candidate[Transi
     return expand
 
 
+#: Alignments tried for one transition whose motion OMPL cannot plan (the first included).
+ALIGNMENTS_PER_TRANSITION = 3
+
+
+def _another_alignment(spec: TransitionSpec) -> TransitionSpec | None:
+    """The same transition asking for another alignment, while any are left to try."""
+    if spec.attempt + 1 >= ALIGNMENTS_PER_TRANSITION:
+        return None
+    return replace(spec, attempt=spec.attempt + 1)
+
+
 def _goal_targets(
     final: PlanState, goal: Configuration, goal_topology: Topology, options: PlanOptions
 ) -> dict[str, np.ndarray]:
@@ -193,7 +204,11 @@ def plan(
 
     def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
         prepared = prepare_transition(
-            ctx, node.state, spec, max_path_modules=options.max_path_modules
+            ctx,
+            node.state,
+            spec,
+            max_path_modules=options.max_path_modules,
+            attempt=spec.attempt,
         )
         return None if prepared is None else _Node(prepared.after, prepared)
 
@@ -215,6 +230,7 @@ def plan(
         stats=stats,
         progress=progress,
         confirm=confirm,
+        retry=_another_alignment,
     )
     drafts = [n.draft for n in result.nodes if n.draft is not None]
     targets = _goal_targets(result.nodes[-1].state, goal, goal_topology, options)

@@ -14,7 +14,11 @@ The search knows nothing of robots. A problem is four callables:
 * optionally ``confirm(parent, child)``: the expensive rest of an edge (for
   transitions: the OMPL motion), run only for the edges of a path that reaches a goal,
   in order. When an edge fails, that child and everything found below it are
-  dropped (their keys reopened) and the search goes on.
+  dropped (their keys reopened) and the search goes on;
+* optionally ``retry(action)``: for an edge that ``confirm`` failed, another action
+  for the same edge (for transitions: another alignment) or None. It is queued with
+  the failed edge's priority, so a near-miss is tried again before the search
+  wanders off.
 
 Priorities: A* pops the smallest ``g + h``, then the smallest ``h``, then the
 smallest hint; breadth-first pops the fewest actions, then the hint. The last
@@ -110,6 +114,7 @@ def search(
     stats: RunStats | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
     confirm: Callable[[N, N], N | None] | None = None,
+    retry: Callable[[A], A | None] | None = None,
 ) -> SearchResult[N, A]:
     """Search from ``start`` to a node where ``is_goal`` holds.
 
@@ -123,6 +128,7 @@ def search(
         stats: counters to add to (a new one if None).
         progress: called after each expansion with a small dict of counters.
         confirm: completes the edges of a goal path (see the module docstring).
+        retry: another action for an edge ``confirm`` failed (module docstring).
 
     Returns:
         The path found.
@@ -138,6 +144,7 @@ def search(
     counter = itertools.count()
     nodes: list[N] = [start]
     parents: list[tuple[int, A | None]] = [(-1, None)]
+    queued: list[_Entry | None] = [None]  # the queue entry each node came from
     closed: set[Hashable] = set()
     queue: list[_Entry] = []
     keys: list[Hashable] = [key(start)]
@@ -214,6 +221,7 @@ def search(
             continue
         nodes.append(child)
         parents.append((entry.parent, entry.action))
+        queued.append(entry)
         keys.append(child_key)
         index = len(nodes) - 1
         children.setdefault(entry.parent, []).append(index)
@@ -223,6 +231,13 @@ def search(
                 return _result(nodes, parents, index, entry.g, stats)
             stats.nodes_rejected += 1
             drop(failed)
+            again = None if retry is None else retry(parents[failed][1])  # type: ignore[arg-type]
+            edge = queued[failed]
+            if again is not None and edge is not None:
+                heapq.heappush(
+                    queue,
+                    _Entry(edge.priority, next(counter), edge.parent, again, edge.g, edge.depth),
+                )
             continue
         closed.add(child_key)
         push_children(index, entry.g, entry.depth)

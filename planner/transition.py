@@ -32,6 +32,7 @@ from topology.errors import PathPlanningError, StructureError
 from topology.parts import Port
 
 __all__ = [
+    "ALTERNATIVE_SPREAD_RAD",
     "PART_MM",
     "PreparedTransition",
     "drop_parted",
@@ -43,6 +44,8 @@ __all__ = [
 
 #: Released faces farther apart than this have parted (the simulator's closure tolerance).
 PART_MM = 3.0
+#: How far (rad, per pose parameter, one standard deviation) another alignment starts.
+ALTERNATIVE_SPREAD_RAD = 0.3
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,9 +69,18 @@ class PreparedTransition:
 
 
 def prepare_transition(
-    ctx: PlanContext, state: PlanState, spec: TransitionSpec, *, max_path_modules: int = 4
+    ctx: PlanContext,
+    state: PlanState,
+    spec: TransitionSpec,
+    *,
+    max_path_modules: int = 4,
+    attempt: int = 0,
 ) -> PreparedTransition | None:
     """The alignment and the new state of a transition, or None when it cannot be done.
+
+    ``attempt`` > 0 asks for another alignment than the first (the contact solved from
+    a start perturbed by ``attempt`` times ``ALTERNATIVE_SPREAD_RAD``), for when no
+    motion reaches the first one.
 
     Raises:
         PlanningTimeout, PlanningCancelled: the budget ran out.
@@ -92,6 +104,9 @@ def prepare_transition(
     if q_axis is None:
         return None
     deflection = spec.deflection_quarters * math.pi / 2
+    if attempt > 0:
+        noise = ctx.rng().normal(0.0, attempt * ALTERNATIVE_SPREAD_RAD, len(q_axis))
+        q_axis = np.clip(q_axis + noise, contact.lower, contact.upper)
     found = _contact_and_approach(ctx, contact, ends, deflection, q_axis)
     if found is None:
         return None

@@ -186,3 +186,51 @@ def test_seeds_choose_among_equal_paths() -> None:
 def test_unknown_strategy_is_rejected() -> None:
     with pytest.raises(ValueError, match="strategy"):
         search(0, expand=lambda n: [], realize=lambda n, a: a, is_goal=bool, strategy="dfs")  # type: ignore[arg-type]
+
+
+Toy = tuple[str, int]  # (place, attempt that built it); the key is the place
+TOY = {"a": ["b", "c"], "b": ["d"], "c": ["d"], "d": []}  # a-c costs more than a-b
+
+
+def _toy_search(fails: set[Toy], retry: object = None) -> tuple[list[Toy], list[tuple[Toy, Toy]]]:
+    confirmed: list[tuple[Toy, Toy]] = []
+
+    def confirm(parent: Toy, child: Toy) -> Toy | None:
+        confirmed.append((parent, child))
+        return None if child in fails else child
+
+    result = search(
+        ("a", 0),
+        expand=lambda n: [
+            Candidate(action=(m, 0), cost=1.0 if m != "c" else 1.5) for m in TOY[n[0]]
+        ],
+        realize=lambda n, m: m,
+        is_goal=lambda n: n[0] == "d",
+        key=lambda n: n[0],
+        confirm=confirm,
+        retry=retry,  # type: ignore[arg-type]
+    )
+    return result.nodes, confirmed
+
+
+def test_edges_are_confirmed_only_on_the_path_to_the_goal_in_order() -> None:
+    nodes, confirmed = _toy_search(set())
+    assert nodes == [("a", 0), ("b", 0), ("d", 0)]
+    assert confirmed == [(("a", 0), ("b", 0)), (("b", 0), ("d", 0))]
+
+
+def test_a_failed_edge_is_dropped_and_the_search_goes_round_it() -> None:
+    nodes, _ = _toy_search({("b", 0)})
+    assert nodes == [("a", 0), ("c", 0), ("d", 0)]
+
+
+def test_a_failed_edge_is_retried_with_the_action_retry_offers_first() -> None:
+    def again(action: Toy) -> Toy | None:
+        return (action[0], action[1] + 1) if action[1] < 2 else None
+
+    nodes, confirmed = _toy_search({("b", 0), ("b", 1)}, retry=again)
+    assert nodes == [("a", 0), ("b", 2), ("d", 0)]  # the third try of a -> b held
+    assert [c for _, c in confirmed if c[0] == "b"] == [("b", 0), ("b", 1), ("b", 2)]
+    # when every retry fails the search goes round
+    nodes, _ = _toy_search({("b", 0), ("b", 1), ("b", 2)}, retry=again)
+    assert nodes == [("a", 0), ("c", 0), ("d", 0)]
