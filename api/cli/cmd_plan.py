@@ -88,7 +88,7 @@ def read_configuration(path: str, *, what: str) -> Configuration:
 
 
 def run(args: argparse.Namespace) -> int:
-    from api.cli.cmd_replay import goal_joints_arg
+    from api.cli.cmd_replay import describe_goal, goal_joints_arg
     from planner import PlanOptions, plan  # OMPL and the search load only to plan
 
     start = read_configuration(args.start, what="start")
@@ -112,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
     end = document.steps[-1].waypoints[-1].t_s if document.steps else 0.0
     print(
         f"plan: {len(document.steps)} step(s), {end:.1f} s of motion, found in "
-        f"{stats['time_s']:.2f} s ({stats['nodes_expanded']} expanded); wrote {args.output}",
+        f"{stats['time_s']:.2f} s ({stats['nodes_expanded']} expanded); wrote {args.output}\n"
+        f"  it reaches {describe_goal(options.match, options.goal_joint_states)}",
         file=sys.stdout,
     )
     return 0

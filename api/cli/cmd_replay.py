@@ -15,7 +15,14 @@ from topology.errors import InputError
 from topology.plan import PlanDocument
 from topology.units import deg_to_rad, rad_to_deg
 
-__all__ = ["add_replay_flags", "goal_joints_arg", "register", "replay_from_args", "run"]
+__all__ = [
+    "add_replay_flags",
+    "describe_goal",
+    "goal_joints_arg",
+    "register",
+    "replay_from_args",
+    "run",
+]
 
 
 def register(sub: Any) -> None:
@@ -67,6 +74,13 @@ def add_replay_flags(parser: argparse.ArgumentParser) -> None:
     add_limit_flags(parser)
 
 
+def describe_goal(match: str, joint_states: tuple[str, ...]) -> str:
+    """What a goal claim holds a plan to, in words."""
+    held = "every" if joint_states == ("*",) else (", ".join(joint_states) or "no")
+    names = "up to renaming" if match == "renaming" else "by module id"
+    return f"the topology {names} and {held} goal joint state(s)"
+
+
 def goal_joints_arg(value: str | None, *, flag: str = "--goal-joints") -> tuple[str, ...] | None:
     """``all`` -> ("*",), ``none`` -> (), ``m1,m2`` -> ids; None stays None."""
     if value is None:
@@ -107,8 +121,5 @@ def run(args: argparse.Namespace) -> int:
         print_report(out, plan, report, title=f"replay of {args.plan}")
         verdict = "[green]valid[/green]" if report.ok else "[red]violated[/red]"
         out.print(f"plan {verdict}: {len(report.steps)} steps, {report.duration_s:.2f} s")
-        joints = report.goal_joint_states
-        held = "every" if joints == ("*",) else (", ".join(joints) if joints else "no")
-        names = "up to renaming" if report.goal_match == "renaming" else "by module id"
-        out.print(f"goal: the topology {names} and {held} goal joint state(s)")
+        out.print("goal: " + describe_goal(report.goal_match, report.goal_joint_states))
     return 0 if report.ok else 1
