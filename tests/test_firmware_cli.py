@@ -4,8 +4,6 @@ whole plan executed on it by ``modur execute``."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from tests.bridge_plans import POSE_A, rotation_plan, slg_deg
+from tests.system_tools import need_tool
 
 pytestmark = pytest.mark.firmware
 
@@ -21,8 +20,7 @@ MODUR = [sys.executable, "-m", "api.cli.main"]
 
 @pytest.fixture(scope="module", autouse=True)
 def _toolchain() -> None:
-    if shutil.which("avr-gcc") is None and not os.environ.get("CI"):
-        pytest.skip("AVR toolchain not installed (scripts/bootstrap --system)")
+    need_tool("avr-gcc", "gcc-avr")
 
 
 def test_execute_runs_a_plan_on_the_firmware_image(tmp_path: Path) -> None:

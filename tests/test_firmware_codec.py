@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import ctypes
 import json
-import os
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +18,7 @@ from hypothesis import strategies as st
 
 from hw_bridge.firmware_sim import build_firmware
 from hw_bridge.framing import Frame, FrameDecoder, encode_frame
+from tests.system_tools import need_tool
 
 pytestmark = pytest.mark.firmware
 
@@ -98,8 +97,7 @@ class StateT(ctypes.Structure):
 
 @pytest.fixture(scope="module")
 def lib() -> ctypes.CDLL:
-    if shutil.which("avr-gcc") is None and not os.environ.get("CI"):
-        pytest.skip("AVR toolchain not installed (scripts/bootstrap --system)")
+    need_tool("avr-gcc", "gcc-avr")
     return ctypes.CDLL(str(build_firmware().codec_library))
 
 

@@ -4,9 +4,7 @@ the host's JSON, the module id in EEPROM, the reversal dead time, and its size."
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
 import subprocess
 import sys
 import time
@@ -22,6 +20,7 @@ from hw_bridge.firmware_sim import start_firmware_device as start
 from hw_bridge.link import Link
 from hw_bridge.messages import Ack, Direction, Drive, Nack, Ping, ReadState, SetId, State
 from hw_bridge.transport import SerialTransport
+from tests.system_tools import need_tool
 
 pytestmark = pytest.mark.firmware
 
@@ -31,8 +30,7 @@ GENERATOR = FIRMWARE_DIR / "tools" / "gen_channel_map.py"
 
 @pytest.fixture(scope="module")
 def build() -> FirmwareBuild:
-    if shutil.which("avr-gcc") is None and not os.environ.get("CI"):
-        pytest.skip("AVR toolchain not installed (scripts/bootstrap --system)")
+    need_tool("avr-gcc", "gcc-avr")
     return build_firmware()
 
 
@@ -45,6 +43,7 @@ def _open(port: str) -> Link:
 @pytest.fixture
 def no_bc() -> Iterator[Link]:
     """A module without SLG_BC's motor (the paper's experiment without redundancy)."""
+    need_tool("avr-gcc", "gcc-avr")
     device = start("nobc", build=build_firmware(unfitted=(3,)))
     link = _open(device.port)
     yield link

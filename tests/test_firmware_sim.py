@@ -9,8 +9,6 @@ from the harness's events (nanoseconds), so they do not depend on the host's loa
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -42,6 +40,7 @@ from hw_bridge.messages import (
     decode_message,
 )
 from hw_bridge.transport import SerialTransport
+from tests.system_tools import need_tool
 from topology.errors import DeviceRebooted
 
 pytestmark = pytest.mark.firmware
@@ -55,8 +54,7 @@ LSB_DEG = 360.0 / 4096.0
 
 @pytest.fixture(scope="module")
 def build() -> FirmwareBuild:
-    if shutil.which("avr-gcc") is None and not os.environ.get("CI"):
-        pytest.skip("AVR toolchain not installed (scripts/bootstrap --system)")
+    need_tool("avr-gcc", "gcc-avr")
     return build_firmware()
 
 

@@ -16,6 +16,7 @@ from PIL import Image
 from api.preview import render_html
 from kinematics.preview_frames import plan_frames
 from kinematics.replay_report import ReplayReport
+from tests.system_tools import need_tool
 from tests.test_replay import _halve_times, golden, run
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -90,8 +91,7 @@ def _shot(html: Path, fragment: str, tmp: Path, name: str) -> np.ndarray:
 
 @pytest.mark.browser
 def test_preview_draws_and_the_slider_moves_it(report: ReplayReport, tmp_path: Path) -> None:
-    if not Path(CHROMIUM).exists():
-        pytest.skip("chromium is not installed (scripts/bootstrap --system installs it)")
+    need_tool(CHROMIUM, "chromium")
     html = tmp_path / "p.html"
     html.write_text(render_html(plan_frames(report).to_json(report)), encoding="utf-8")
     end = report.duration_s
@@ -117,8 +117,7 @@ def test_preview_draws_and_the_slider_moves_it(report: ReplayReport, tmp_path: P
 
 @pytest.mark.browser
 def test_preview_of_a_violated_plan_shows_the_violation(tmp_path: Path) -> None:
-    if not Path(CHROMIUM).exists():
-        pytest.skip("chromium is not installed (scripts/bootstrap --system installs it)")
+    need_tool(CHROMIUM, "chromium")
     report = run(_halve_times(golden()))
     html = tmp_path / "bad.html"
     html.write_text(render_html(plan_frames(report).to_json(report)), encoding="utf-8")
