@@ -186,10 +186,10 @@ def _solve(
     setup.setStartAndGoalStates(a, b)
     setup.setPlanner(getattr(og, planner)(info))
     deadline = time.monotonic() + time_limit_s
-    work_limit = [max_checks]
+    work_limit = max_checks
 
-    def stop() -> bool:
-        if work_limit[0] is not None and checked[0] >= work_limit[0]:
+    def stop() -> bool:  # reads deadline and work_limit as they are when OMPL asks
+        if work_limit is not None and checked[0] >= work_limit:
             return True
         return time.monotonic() >= deadline or (budget is not None and budget.expired())
 
@@ -198,7 +198,7 @@ def _solve(
         return None
     if simplify:
         if max_checks is not None:
-            work_limit[0] = checked[0] + max(1, max_checks // 4)
+            work_limit = checked[0] + max(1, max_checks // 4)
             deadline = time.monotonic() + 0.25 * time_limit_s
             setup.simplifySolution(ob.PlannerTerminationCondition(stop))
         else:

@@ -142,10 +142,8 @@ def _contact_and_approach(
         q_contact = solve_face(ctx, contact, ends, deflection, 0.0, start).q
         if q_contact is None:
             return None
-        retry = None
         for wide in (False, True):
             outcome = solve_face(ctx, contact, ends, deflection, gap, q_contact, wide=wide)
-            retry = outcome.best_q if wide else retry
             if outcome.q is None:
                 continue
             approach = densify(
@@ -158,9 +156,7 @@ def _contact_and_approach(
             except PathPlanningError:
                 continue
             return q_contact, approach
-        if retry is None:
-            return None
-        start = retry
+        start = outcome.best_q  # the wide search's best approach state
     return None
 
 

@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         max_expansions=args.max_expansions,
         match=args.match,
-        goal_joint_states=goal_joints_arg(args.goal_joints, flag="--goal-joints") or (),
+        goal_joint_states=goal_joints_arg(args.goal_joints) or (),
     )
     document = plan(start, goal, options)
     text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"

@@ -81,7 +81,7 @@ def describe_goal(match: str, joint_states: tuple[str, ...]) -> str:
     return f"the topology {names} and {held} goal joint state(s)"
 
 
-def goal_joints_arg(value: str | None, *, flag: str = "--goal-joints") -> tuple[str, ...] | None:
+def goal_joints_arg(value: str | None) -> tuple[str, ...] | None:
     """``all`` -> ("*",), ``none`` -> (), ``m1,m2`` -> ids; None stays None."""
     if value is None:
         return None
@@ -91,7 +91,7 @@ def goal_joints_arg(value: str | None, *, flag: str = "--goal-joints") -> tuple[
         return ()
     ids = tuple(x.strip() for x in value.split(",") if x.strip())
     if not ids:
-        raise InputError(f"{flag} {value!r}: expected all, none or module ids")
+        raise InputError(f"--goal-joints {value!r}: expected all, none or module ids")
     return ids
 
 
