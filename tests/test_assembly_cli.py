@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -98,15 +99,18 @@ def test_fk_json_shape(capsys: pytest.CaptureFixture[str]) -> None:
     out = json.loads(capsys.readouterr().out)
     assert [m["id"] for m in out["modules"]] == ["M_P", "M_R", "M_C"]
     m_p = out["modules"][0]
-    assert m_p["center_mm"] == [0.0, 0.0, L]
-    assert m_p["rotation"] == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    # computed frames: lengths within 1e-4 mm, directions within 1e-6 (fitted poses differ
+    # in the last digits between CPUs); ids and connector names exactly
+    close = partial(np.testing.assert_allclose, atol=1e-6)
+    close(m_p["center_mm"], [0.0, 0.0, L], atol=1e-4)
+    close(m_p["rotation"], np.eye(3))
     assert set(m_p["connectors"]) == {"A", "B", "C", "D"}
-    assert m_p["connectors"]["D"] == {
-        "position_mm": [0.0, 0.0, 0.0],
-        "z": [0.0, 0.0, -1.0],
-        "x": [1.0, 0.0, 0.0],
-    }
-    assert m_p["connectors"]["A"]["position_mm"] == [L, 0.0, L]
+    d = m_p["connectors"]["D"]
+    assert set(d) == {"position_mm", "z", "x"}
+    close(d["position_mm"], [0.0, 0.0, 0.0], atol=1e-4)
+    close(d["z"], [0.0, 0.0, -1.0])
+    close(d["x"], [1.0, 0.0, 0.0])
+    close(m_p["connectors"]["A"]["position_mm"], [L, 0.0, L], atol=1e-4)
     rotation = np.array(out["modules"][2]["rotation"])
     np.testing.assert_allclose(rotation.T @ rotation, np.eye(3), atol=1e-5)
     new = out["connections"][4]

@@ -6,6 +6,7 @@ import importlib.util
 from pathlib import Path
 from types import ModuleType
 
+from tests.tolerances import assert_close_documents
 from topology import Port, canonical_key, parse_configuration, parse_document
 from topology.document import document_from_data
 
@@ -21,11 +22,17 @@ def generator() -> ModuleType:
 
 
 def test_committed_examples_match_the_generator() -> None:
+    # The generator solves inverse kinematics: on another CPU it lands on the same joint
+    # states to about 1e-7 deg, so joint states are compared within 1e-4 deg and lengths
+    # within 1e-4 mm (tests/tolerances.py); ids, connections and counts exactly. Both
+    # sides go through the document model, so an optional field written as null and one
+    # left at its default compare equal.
     made = generator().all_examples()
     committed = {p.relative_to(EXAMPLES).as_posix() for p in EXAMPLES.rglob("*.json")}
     assert committed == set(made)
     for rel, data in made.items():
-        assert parse_document((EXAMPLES / rel).read_text()) == document_from_data(data), rel
+        on_disk = parse_document((EXAMPLES / rel).read_text()).model_dump(mode="json")
+        assert_close_documents(on_disk, document_from_data(data).model_dump(mode="json"))
 
 
 def test_the_transition_examples_tell_the_papers_story() -> None:

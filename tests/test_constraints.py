@@ -90,8 +90,22 @@ def test_kernel_matches_numpy_reference_on_a_large_batch() -> None:
         fast = check_poses(poses, limits)
         ref = check_vectors_reference(pose_to_vectors(poses), limits)
         for name in CONSTRAINT_NAMES:
-            assert np.array_equal(fast[name], ref[name]), name
+            # Two ways of computing a predicate may disagree only on its boundary: where
+            # they differ, moving the pose by BOUNDARY_RAD must change the reference's answer.
+            differ = np.flatnonzero(fast[name] != ref[name])
+            assert differ.size <= 2, (name, differ.size)
+            for i in differ:
+                assert _on_the_boundary(poses[i], name, limits), (name, poses[i])
             assert 0.0 < fast[name].mean() < 1.0 or name == "crossing"
+
+
+BOUNDARY_RAD = 1e-9
+
+
+def _on_the_boundary(pose: np.ndarray, name: str, limits: ConstraintLimits) -> bool:
+    nudged = pose + BOUNDARY_RAD * np.vstack([np.eye(5), -np.eye(5)])
+    answers = check_vectors_reference(pose_to_vectors(np.vstack([pose, nudged])), limits)[name]
+    return bool(answers.any() and not answers.all())
 
 
 @given(any_pose, st.sampled_from("ABCD"))

@@ -17,6 +17,7 @@ from kinematics.constraints import ConstraintLimits
 from kinematics.replay import replay
 from kinematics.replay_report import ReplayReport
 from tests.data import make_paper_transition_plan as paper
+from tests.tolerances import assert_close_documents
 from topology.errors import ConfigurationFormatError, StructureError
 from topology.plan import PlanDocument
 
@@ -34,7 +35,10 @@ def run(plan: Plan, **kw: Any) -> ReplayReport:
 
 
 def test_golden_file_is_what_the_script_writes() -> None:
-    assert golden() == json.loads(json.dumps(paper.plan()))
+    # The script fits poses to the examples' joint states by least squares: the same
+    # waypoints on every machine within 1e-4 deg and 1e-6 s (tests/tolerances.py); the
+    # steps, modules and waypoint counts exactly.
+    assert_close_documents(golden(), json.loads(json.dumps(paper.plan())))
 
 
 def test_golden_plan_is_valid() -> None:
