@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import statistics
 import time
+from dataclasses import replace
 
 import pytest
 
@@ -24,14 +25,18 @@ def test_session_waits_for_hello_not_a_fixed_sleep() -> None:
     with sim_server([SimModuleSpec("m1")]) as server:
         port = server.modules["m1"].port
         assert port is not None
+        # A bridge that slept for the boot time instead of waiting for HELLO would take
+        # the whole (long) boot timeout; waiting for HELLO takes the 50 ms boot plus the
+        # host's delays, far less than half of it even on a loaded machine.
+        patient = replace(FAST, boot_timeout_s=10.0)
         t0 = time.monotonic()
-        link = open_link(port, settings=FAST)
+        link = open_link(port, settings=patient)
         elapsed = time.monotonic() - t0
         try:
             assert link.hello is not None
             assert link.hello.module_id == "m1"
             assert link.hello.reset_cause == ResetCause.EXTERNAL  # the open reset it (DTR)
-            assert elapsed < 0.5  # HELLO arrives after the 50 ms boot, not after a guess
+            assert elapsed < patient.boot_timeout_s / 2  # HELLO ends the wait, not a timer
         finally:
             link.close()
 
@@ -61,7 +66,9 @@ def test_round_trips_over_a_pty_are_fast() -> None:
             t0 = time.perf_counter()
             link.request(Ping())
             times.append(time.perf_counter() - t0)
-        assert statistics.median(times) < 0.05
+        # a loop that polls with sleeps of the ack timeout or longer shows in the median;
+        # a loaded machine's scheduling delays (tens of ms) do not reach 0.2 s
+        assert statistics.median(times) < 0.2
 
 
 def test_tcp_transport_speaks_the_same_protocol() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -36,9 +37,20 @@ def test_hw_sim_prints_its_ports_first_and_stops_on_sigterm() -> None:
         link = open_link(first["ports"]["m2"], expect_id="m2", settings=FAST)
         assert link.request(Ping())
         link.close()
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=10) == 0
-        assert not os.path.exists(first["ports"]["m1"])  # the ptys went with it
+        # Hold m1's terminal open: when the simulator's side closes, it hangs up
+        # (checking that the path is gone is not enough: another process may get the
+        # same /dev/pts number at once).
+        held = os.open(first["ports"]["m1"], os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        poll = select.poll()
+        poll.register(held, select.POLLIN)
+        try:
+            assert not any(ev & select.POLLHUP for _, ev in poll.poll(0))  # still served
+            proc.send_signal(signal.SIGTERM)
+            assert proc.wait(timeout=10) == 0
+            [(_, events)] = poll.poll(5000)
+            assert events & select.POLLHUP  # the ptys went with it
+        finally:
+            os.close(held)
     finally:
         proc.kill()
         proc.wait()

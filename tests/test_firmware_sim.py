@@ -100,7 +100,7 @@ class RawPort:
         """Send one command and return the frame that answers it (same seq, not
         unsolicited: a late HELLO or an EVENT is skipped, as the host's link does)."""
         self.send(encode_frame(Frame(seq=seq, type=int(message.TYPE), payload=message.pack())))
-        deadline = time.monotonic() + 0.5
+        deadline = time.monotonic() + 2.0  # room for a loaded host
         while time.monotonic() < deadline:
             for frame in self.frames(0.05):
                 if frame.seq == seq and frame.type not in (0x82, 0x85):
@@ -212,8 +212,11 @@ def test_garbage_and_corrupted_frames_get_no_reply(device: FirmwareDevice) -> No
         port.command(8, ClearFaults(Fault.DEADMAN | Fault.ESTOP))
         port.send(bytes.fromhex(case["wire_hex"]))
         # The dead-man may trip meanwhile (broken frames do not feed it): not a reply.
-        got = [f for f in port.frames(0.1) if f.type != 0x85]
+        # An expected reply is waited for (a loaded host runs the simulator late); an
+        # absent one is looked for during 0.1 s.
         want = [] if case["reply"] is None else [bytes.fromhex(case["reply"]["wire_hex"])]
+        wait = port.frames(2.0, want=len(want)) if want else port.frames(0.1)
+        got = [f for f in wait if f.type != 0x85]
         assert [encode_frame(f) for f in got] == want, case["name"]
 
 
