@@ -20,6 +20,7 @@ def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
     from api.cli import (
+        cmd_batch,
         cmd_demo,
         cmd_execute,
         cmd_experiment,
@@ -42,6 +43,7 @@ def _command_modules() -> list[ModuleType]:
         cmd_topology,
         cmd_workspace,
         cmd_plan,
+        cmd_batch,
         cmd_replay,
         cmd_preview,
         cmd_demo,
