@@ -23,13 +23,7 @@ from kinematics.replay_report import Violation
 from topology.canonical import canonical_key, module_mapping, topology_graph
 from topology.configuration import Configuration, Topology
 
-__all__ = ["goal_violation", "locked_topology"]
-
-
-def locked_topology(topology: Topology) -> Topology:
-    """The same modules and docks with only the locked connections."""
-    locked = tuple(c for c in topology.connections if c.locked)
-    return Topology(topology.module_ids, topology.docks, locked)
+__all__ = ["goal_violation"]
 
 
 def goal_violation(
@@ -46,7 +40,7 @@ def goal_violation(
     ``joint_states``: goal module ids whose joint states must match, ``("*",)`` all.
     """
     wanted = set(goal.module_ids) if "*" in joint_states else set(joint_states)
-    a, b = locked_topology(final.topology), locked_topology(goal.topology)
+    a, b = final.topology.locked_only(), goal.topology.locked_only()
 
     def fail(detail: str, **kw: Any) -> Violation:
         return Violation(t_s=t_s, constraint="goal", detail=detail, **kw)

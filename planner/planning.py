@@ -53,11 +53,8 @@ class _Node:
 def _without_released(topology: Topology) -> tuple[Topology, frozenset[Connection]]:
     """The topology without released connections, and those between modules (touching)."""
     released = [c for c in topology.connections if not c.locked]
-    if not released:
-        return topology, frozenset()
-    kept = tuple(c for c in topology.connections if c.locked)
     faces = frozenset(c for c in released if not c.a.is_dock and not c.b.is_dock)
-    return Topology(topology.module_ids, topology.docks, kept), faces
+    return topology.locked_only(), faces
 
 
 def _dock_signature(topology: Topology, exact: bool) -> Counter[Hashable]:
@@ -95,8 +92,7 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
             f"goal_joint_states names modules the goal does not have: {unknown}",
             [f"goal_joint_states: no goal module {m!r}" for m in unknown],
         )
-    s_top, _ = _without_released(start.topology)
-    g_top, _ = _without_released(goal.topology)
+    s_top, g_top = start.topology.locked_only(), goal.topology.locked_only()
     if _dock_signature(s_top, exact) != _dock_signature(g_top, exact):
         raise NoPlanFound(
             "no plan: the modules on docks differ between start and goal, and a "
@@ -198,7 +194,7 @@ def plan(
     stats = RunStats()
     ctx = PlanContext(settings=settings, budget=budget, seed=options.seed, stats=stats)
     start_topology, touching = _without_released(start.topology)
-    goal_topology, _ = _without_released(goal.topology)
+    goal_topology = goal.topology.locked_only()
     measure = GoalMeasure(goal_topology, options.match)
     first = _Node(PlanState(start.with_topology(start_topology), touching))
 

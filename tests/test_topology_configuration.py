@@ -171,6 +171,16 @@ def test_unlinked_modules_are_unreached() -> None:
     assert cfg.tree.input_connector[2] is None and cfg.tree.parent_connection[2] == -1
 
 
+def test_locked_only_drops_released_connections_and_keeps_the_rest() -> None:
+    topo = parse_configuration(transition_text()).topology
+    assert topo.locked_only() is topo  # nothing released: the same object
+    released = topo.set_locked(Port("M_P", "C"), False)
+    kept = released.locked_only()
+    assert kept.module_ids == topo.module_ids and kept.docks == topo.docks
+    assert set(kept.connections) == {c for c in topo.connections if Port("M_P", "C") not in c.ports}
+    assert kept.connection_at(Port("M_C", "D")) is None
+
+
 def test_joint_state_changes_share_the_topology() -> None:
     cfg = parse_configuration(transition_text())
     tree = cfg.tree

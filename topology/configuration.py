@@ -161,6 +161,14 @@ class Topology:
         conns[ci] = Connection(old.a, old.b, old.deflection_quarters, locked)
         return Topology(self.module_ids, self.docks, tuple(conns))
 
+    def locked_only(self) -> Topology:
+        """The same modules and docks with only the locked connections (``self`` when
+        none is released): what carries load and what a goal's structure compares."""
+        if all(c.locked for c in self.connections):
+            return self
+        kept = tuple(c for c in self.connections if c.locked)
+        return Topology(self.module_ids, self.docks, kept)
+
     def _require(self, port: Port) -> int:
         ci = self._port_index.get(port)
         if ci is None:
