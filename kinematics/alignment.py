@@ -1,5 +1,6 @@
 """How well two connector faces line up for mating (docs/model.md, "Connector frames
-and mating").
+and mating"): the one measure of face error, used for closures, transitions, the
+planner's inverse kinematics and the simulator.
 
 Mated faces coincide: origins equal, ``z_Q = -z_P``, and ``x_Q`` is ``x_P`` rotated by
 the deflection about ``z_P`` (a multiple of 90 deg; symmetric in P and Q). For two free
@@ -76,6 +77,10 @@ class Alignment:
     quarters: npt.NDArray[np.intp]
     deflection_error_rad: FloatArray
 
+    def twist_from_rad(self, claimed_rad: float) -> FloatArray:
+        """``|deflection - claimed|``, wrapped to [0, pi] (any claimed angle, in rad)."""
+        return _wrapped(self.deflection_rad - claimed_rad)
+
     def within(self, tolerances: AlignmentTolerances = DEFAULT_ALIGNMENT_TOLERANCES) -> BoolArray:
         """True where all three errors are within ``tolerances``."""
         ok: BoolArray = (
@@ -113,6 +118,11 @@ def measure_alignment(
         quarters = np.rint(deflection / _QUARTER).astype(np.intp) % 4
     else:
         quarters = np.broadcast_to(np.asarray(expected_quarters, dtype=np.intp), deflection.shape)
-    diff = deflection - quarters * _QUARTER
-    error = np.abs(np.mod(diff + math.pi, 2 * math.pi) - math.pi)
+    error = _wrapped(deflection - quarters * _QUARTER)
     return Alignment(position, axis, deflection, quarters, error)
+
+
+def _wrapped(diff: FloatArray) -> FloatArray:
+    """``|diff|`` wrapped to [0, pi]."""
+    out: FloatArray = np.abs(np.mod(diff + math.pi, 2 * math.pi) - math.pi)
+    return out

@@ -1,4 +1,5 @@
-"""Face alignment of two connectors, as a measure and as an inverse-kinematics residual.
+"""Face alignment of two connectors as an inverse-kinematics residual (the measure is
+:func:`kinematics.alignment.measure_alignment`).
 
 Two faces P (on the mover) and Q (on the target) are mated at deflection phi when
 their origins coincide, ``z_P = -z_Q``, and ``x_P`` is ``x_Q`` turned by phi about
@@ -22,19 +23,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numba
 import numpy as np
 import numpy.typing as npt
 
-from kinematics._types import FloatArray, Frames
+from kinematics._types import FloatArray
 from kinematics.constants import TABLE_I
 from planner.assembly import _PARTNER, _fk
 from planner.margins import _margins, pose_margins
 from planner.space import MotionSpace
 
-__all__ = ["FaceError", "alignment_residual", "alignment_residual_reference", "face_error"]
+__all__ = ["alignment_residual", "alignment_residual_reference"]
 
 # Targets of the margins (rad; see planner.margins). The edge limits get none: the
 # triangle of three mutually mated modules needs delta = 60 deg exactly.
@@ -45,32 +45,6 @@ _MARGIN_WEIGHT = 400.0  # mm per rad of a constraint margin short of its target
 _CLOSE_WEIGHT = 4.0
 _APPROACH_TURN_WEIGHT = 0.1  # the approach prefers a hinge-like offset to a sideways one
 _R_MM = TABLE_I.connector_radius_mm
-
-
-@dataclass(frozen=True)
-class FaceError:
-    """How far two faces are from mated: mm, rad, rad (the deflection error)."""
-
-    position_mm: float
-    axis_rad: float
-    deflection_rad: float
-
-    def within(self, position_mm: float, angle_rad: float) -> bool:
-        return (
-            self.position_mm <= position_mm
-            and self.axis_rad <= angle_rad
-            and self.deflection_rad <= angle_rad
-        )
-
-
-def face_error(mover_T: Frames, target_T: Frames, deflection_rad: float) -> FaceError:
-    """The errors of face ``mover_T`` against ``target_T`` (both (4, 4) world frames)."""
-    zq, xq, yq = target_T[:3, 2], target_T[:3, 0], target_T[:3, 1]
-    pos = float(np.linalg.norm(mover_T[:3, 3] - target_T[:3, 3]))
-    axis = float(np.arccos(np.clip(-mover_T[:3, 2] @ zq, -1.0, 1.0)))
-    x_t = math.cos(deflection_rad) * xq + math.sin(deflection_rad) * yq
-    twist = float(np.arccos(np.clip(mover_T[:3, 0] @ x_t, -1.0, 1.0)))
-    return FaceError(pos, axis, twist)
 
 
 def alignment_residual_reference(

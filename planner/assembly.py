@@ -2,8 +2,9 @@
 
 :class:`AssemblyModel` freezes what a topology fixes (spanning tree, inputs, docks,
 deflections) into arrays, so that forward kinematics of many joint states, batch
-first, is one compiled loop over the tree. The mating rule is docs/model.md's:
-``T_child = T_parent F_P Rz(phi) Tz(L)`` and on a dock ``T = F_dock Rz(phi) Tz(L)``;
+first, is one compiled loop over the tree. It is the compiled variant of
+:func:`kinematics.assembly.forward_kinematics` (the reference, which the tests hold it
+to on random poses), built from the same ``dock_frame`` and ``mating_transform``;
 the frame {O} of a module is the one of its input connector (role D).
 
 Poses are the planner's state: (..., N, 5) pose parameters, module ``i`` relative to
@@ -21,33 +22,16 @@ import numpy as np
 import numpy.typing as npt
 
 from kinematics._types import FloatArray, Frames, Poses
+from kinematics.assembly import dock_frame, mating_transform
 from kinematics.constants import CONNECTOR_INDEX, CONNECTORS, OUTER_PARTNER, TABLE_I
 from kinematics.module import pose_to_slg, role_permutation, slg_to_pose
 from topology.configuration import Configuration, Topology
 from topology.errors import StructureError
-from topology.parts import Dock, Port
+from topology.parts import Port
 
-__all__ = ["AssemblyModel", "OffTree", "dock_frame", "mate_transform"]
+__all__ = ["AssemblyModel", "OffTree"]
 
 _PARTNER = np.array([CONNECTOR_INDEX[OUTER_PARTNER[c]] for c in CONNECTORS], dtype=np.int64)
-
-
-def dock_frame(dock: Dock) -> Frames:
-    """The (4, 4) world frame of a dock face: origin on the face, z outward, x reference."""
-    z = np.asarray(dock.z_axis, dtype=np.float64)
-    x = np.asarray(dock.x_axis, dtype=np.float64)
-    t = np.eye(4)
-    t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = x, np.cross(z, x), z, dock.position_mm
-    return t
-
-
-def mate_transform(deflection_rad: float, L_mm: float = TABLE_I.L_mm) -> Frames:
-    """``Rz(phi) Tz(L)``: from a connector frame to the centre frame of the module on it."""
-    c, s = math.cos(deflection_rad), math.sin(deflection_rad)
-    t = np.eye(4)
-    t[:2, :2] = [[c, -s], [s, c]]
-    t[2, 3] = L_mm
-    return t
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,7 +45,7 @@ class OffTree:
     connector_a: int
     module_b: int
     connector_b: int
-    deflection_rad: float
+    deflection_quarters: int
     dock_T: Frames | None = None
 
 
@@ -119,7 +103,7 @@ class AssemblyModel:
             else:
                 parent[i] = tree.parent_module[i]
                 parent_connector[i] = CONNECTOR_INDEX[str(port.connector)]
-            mate_T[i] = mate_transform(conn.deflection_rad, L_mm)
+            mate_T[i] = mating_transform(conn.deflection_quarters, L_mm)
             inputs.append(str(tree.input_connector[i]))
             perm[i] = role_permutation(inputs[-1])
         return cls(
@@ -218,10 +202,10 @@ def _off_tree(topology: Topology) -> tuple[OffTree, ...]:
         ia, ca = topology.index_of(a.node), CONNECTOR_INDEX[str(a.connector)]
         if b.is_dock:
             dock_T = dock_frame(topology.dock(b.node))
-            out.append(OffTree(ia, ca, -1, -1, conn.deflection_rad, dock_T))
+            out.append(OffTree(ia, ca, -1, -1, conn.deflection_quarters, dock_T))
         else:
             ib, cb = topology.index_of(b.node), CONNECTOR_INDEX[str(b.connector)]
-            out.append(OffTree(ia, ca, ib, cb, conn.deflection_rad))
+            out.append(OffTree(ia, ca, ib, cb, conn.deflection_quarters))
     return tuple(out)
 
 

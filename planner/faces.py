@@ -14,8 +14,9 @@ import math
 from dataclasses import replace
 
 from kinematics._types import FloatArray
+from kinematics.alignment import Alignment, measure_alignment
 from kinematics.constants import CONNECTOR_INDEX
-from planner.alignment import FaceError, alignment_residual, face_error
+from planner.alignment import alignment_residual
 from planner.assembly import AssemblyModel
 from planner.candidates import TransitionSpec
 from planner.context import PlanContext, PlanState
@@ -137,27 +138,32 @@ def solve_face(
         apart=_apart_pairs(space),
     )
     L = space.model.L_mm
+    quarters = 0 if deflection_rad is None else round(deflection_rad / (math.pi / 2)) % 4
 
-    def errors(q: FloatArray) -> tuple[FaceError, float]:
+    def errors(q: FloatArray) -> tuple[Alignment, float]:
         _, conn_T = space.model.frames(space.poses(q))
         fm, ft = conn_T[mover], conn_T[target]
         along = float((fm[:3, 3] - ft[:3, 3]) @ ft[:3, 2])
-        return face_error(fm, ft, deflection_rad or 0.0), along
+        return measure_alignment(ft, fm, expected_quarters=quarters), along
 
     def score(q: FloatArray) -> float:
         err, _ = errors(q)
-        twist = 0.0 if deflection_rad is None else err.deflection_rad
-        return abs(err.position_mm - gap_mm) + L * (err.axis_rad + twist)
+        twist = 0.0 if deflection_rad is None else float(err.deflection_error_rad)
+        return abs(float(err.position_error_mm) - gap_mm) + L * (float(err.axis_error_rad) + twist)
+
+    def turned(err: Alignment, angle_rad: float) -> bool:
+        return bool(err.axis_error_rad <= angle_rad and err.deflection_error_rad <= angle_rad)
 
     def accept(q: FloatArray) -> bool:
         err, along = errors(q)
+        position = float(err.position_error_mm)
         if deflection_rad is None:
-            return err.position_mm <= 0.5 and err.axis_rad <= math.radians(0.5)
+            return position <= 0.5 and bool(err.axis_error_rad <= math.radians(0.5))
         if gap_mm > 0.0:
-            near = abs(err.position_mm - gap_mm) <= settings.approach_tol_mm
-            if not (near and along > 0.0 and err.within(math.inf, settings.approach_angle_rad)):
+            near = abs(position - gap_mm) <= settings.approach_tol_mm
+            if not (near and along > 0.0 and turned(err, settings.approach_angle_rad)):
                 return False
-        elif not err.within(settings.position_tol_mm, settings.angle_tol_rad):
+        elif not (position <= settings.position_tol_mm and turned(err, settings.angle_tol_rad)):
             return False
         return space.first_problem(q) is None
 

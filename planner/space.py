@@ -24,9 +24,10 @@ import numpy as np
 import numpy.typing as npt
 
 from kinematics._types import BoolArray, FloatArray, Poses
+from kinematics.alignment import measure_alignment
 from kinematics.collision import BodyModel
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, valid_poses
-from planner.assembly import AssemblyModel, mate_transform
+from planner.assembly import AssemblyModel
 from planner.collide import PLANNING_BODY, Collider
 from topology.parts import Connection
 
@@ -103,17 +104,24 @@ def frozen_parameters(model: AssemblyModel) -> BoolArray:
 
 
 def closure_errors(model: AssemblyModel, conn_T: FloatArray) -> FloatArray:
-    """Per loop-closing connection, (position mm, axis rad, twist rad) errors; (K, 3)."""
-    out = np.zeros((len(model.off_tree), 3))
-    for k, loop in enumerate(model.off_tree):
-        a = conn_T[loop.module_a, loop.connector_a]
-        b = loop.dock_T if loop.module_b < 0 else conn_T[loop.module_b, loop.connector_b]
-        assert b is not None
-        expected = a @ mate_transform(loop.deflection_rad, 0.0)
-        out[k, 0] = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
-        out[k, 1] = float(np.arccos(np.clip(-a[:3, 2] @ b[:3, 2], -1.0, 1.0)))
-        out[k, 2] = float(np.arccos(np.clip(expected[:3, 0] @ b[:3, 0], -1.0, 1.0)))
-    return out
+    """Per loop-closing connection, (position mm, axis rad, twist rad) errors; (K, 3).
+
+    The measure is :func:`kinematics.alignment.measure_alignment` against the loop's
+    deflection.
+    """
+    if not model.off_tree:
+        return np.zeros((0, 3))
+    a = np.stack([conn_T[loop.module_a, loop.connector_a] for loop in model.off_tree])
+    b = np.stack(
+        [
+            loop.dock_T if loop.dock_T is not None else conn_T[loop.module_b, loop.connector_b]
+            for loop in model.off_tree
+        ]
+    )
+    m = measure_alignment(
+        a, b, expected_quarters=[loop.deflection_quarters for loop in model.off_tree]
+    )
+    return np.stack([m.position_error_mm, m.axis_error_rad, m.deflection_error_rad], axis=-1)
 
 
 @dataclass(eq=False)

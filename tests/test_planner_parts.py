@@ -50,6 +50,14 @@ def test_compiled_kinematics_agree_with_the_assembly_module(name: str) -> None:
     assert np.allclose(centre_T, fk.module_frames, atol=1e-9)
     assert np.allclose(conn_T, fk.connector_frames, atol=1e-9)
     assert np.allclose(model.slg_of(poses), cfg.slg_rad, atol=1e-9)
+    # random poses (valid or not) in a batch: the compiled loop against the reference;
+    # 1e-9 (mm for positions, unitless for axes) is rounding of 4x4 products down a tree
+    rng = np.random.default_rng(len(name))
+    batch = poses + rng.uniform(-0.6, 0.6, (64, *poses.shape))
+    centre_T, conn_T = model.frames_full(batch)
+    fk = forward_kinematics(cfg, poses_rad=batch)
+    assert np.allclose(centre_T, fk.module_frames, rtol=0, atol=1e-9)
+    assert np.allclose(conn_T, fk.connector_frames, rtol=0, atol=1e-9)
 
 
 def test_compiled_kinematics_batch_equals_one_by_one() -> None:
