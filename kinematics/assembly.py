@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -122,6 +122,7 @@ class AssemblyPose:
 class _Plan:
     """Index arrays for the forward kinematics of one topology (cached on it)."""
 
+    unreached: npt.NDArray[np.intp]  # modules linked to no dock (no geometry)
     slg_perm: npt.NDArray[np.intp]  # (N, 6) physical -> role SLG order per module
     role_perm: npt.NDArray[np.intp]  # (N, 4) role -> physical connector order
     roots: npt.NDArray[np.intp]  # modules on docks
@@ -146,20 +147,18 @@ def _plan(configuration: Configuration, L_mm: float) -> _Plan:
 
 def _build_plan(topo: Topology, L_mm: float) -> _Plan:
     tree = topo.tree
-    if tree.unreached:
-        names = ", ".join(repr(topo.module_ids[i]) for i in tree.unreached)
-        raise StructureError(f"not linked to any dock by locked connections: {names}")
     inputs = [c or "D" for c in tree.input_connector]
-    step = [
-        mating_transform(topo.connections[tree.parent_connection[m]].deflection_quarters, L_mm)
-        for m in range(len(inputs))
-    ]
+    step = {
+        m: mating_transform(topo.connections[tree.parent_connection[m]].deflection_quarters, L_mm)
+        for m in tree.order
+    }
     roots = [m for m in tree.order if tree.parent_module[m] < 0]
     inner = [m for m in tree.order if tree.parent_module[m] >= 0]
     root_frames = [dock_frame(topo.dock(_port(tree.parent_port[m]).node)) @ step[m] for m in roots]
     conns = topo.connections
     ends = [[c.a for c in conns], [c.b for c in conns]]
     return _Plan(
+        unreached=np.array(tree.unreached, dtype=np.intp),
         slg_perm=np.array([slg_permutation(c) for c in inputs], dtype=np.intp).reshape(-1, 6),
         role_perm=np.array([role_permutation(c) for c in inputs], dtype=np.intp).reshape(-1, 4),
         roots=np.array(roots, dtype=np.intp),
@@ -208,28 +207,45 @@ def _port(port: Port | None) -> Port:
 
 
 def forward_kinematics(
-    configuration: Configuration,
+    configuration: Configuration | Topology,
     *,
     slg_rad: npt.ArrayLike | None = None,
     poses_rad: npt.ArrayLike | None = None,
     geometry: ModuleGeometry = TABLE_I,
+    unlinked: Literal["raise", "nan"] = "raise",
 ) -> AssemblyPose:
     """World frames of every module and connector, and the closure of every connection.
 
+    This is the reference assembly kinematics: the planner's compiled
+    :class:`planner.assembly.AssemblyModel` is tested against it, and the simulator,
+    the collision model and ``modur fk`` use it.
+
     Args:
-        configuration: topology and (by default) joint states.
+        configuration: topology and (by default) joint states; a bare topology needs
+            ``slg_rad`` or ``poses_rad``.
         slg_rad: optional (..., N, 6) joint states replacing the configuration's (a
             batch, e.g. the samples of a motion), module order of ``module_ids``.
         poses_rad: optional (..., N, 5) pose parameters relative to each module's
             input connector instead of SLG angles (skips the least-squares fit).
         geometry: module dimensions (L).
+        unlinked: what a module linked to no dock gets: an error (``"raise"``) or NaN
+            frames, poses and residuals (``"nan"``, for the simulator, which reports
+            such modules itself).
 
     Raises:
-        StructureError: a module is not linked to a dock through locked connections,
-            or joint states of the wrong shape.
+        StructureError: a module is not linked to a dock through locked connections
+            (with ``unlinked="raise"``), or joint states of the wrong shape.
         PoseInputError: joint states that are not finite.
     """
+    if isinstance(configuration, Topology):
+        if slg_rad is None and poses_rad is None:
+            raise StructureError("forward_kinematics of a topology needs slg_rad or poses_rad")
+        n_modules = len(configuration.module_ids)
+        configuration = Configuration(configuration, np.zeros((n_modules, 6)))
     plan = _plan(configuration, geometry.L_mm)
+    if plan.unreached.size and unlinked == "raise":
+        names = ", ".join(repr(configuration.module_ids[i]) for i in plan.unreached)
+        raise StructureError(f"not linked to any dock by locked connections: {names}")
     n = len(configuration.module_ids)
     rows = np.arange(n)[:, None]
     if poses_rad is None:
@@ -243,6 +259,10 @@ def forward_kinematics(
         if poses.shape[-2:] != (n, 5):
             raise StructureError(f"poses must have shape (..., {n}, 5), got {poses.shape}")
         residual = np.zeros(poses.shape[:-1])
+    if plan.unreached.size:
+        poses, residual = poses.copy(), residual.copy()
+        poses[..., plan.unreached, :] = np.nan
+        residual[..., plan.unreached] = np.nan
     local = connector_frames(poses, "D", L_mm=geometry.L_mm)[..., rows, plan.role_perm, :, :]
     frames = _chain(plan, local)
     world = frames[..., :, None, :, :] @ local
@@ -251,7 +271,10 @@ def forward_kinematics(
 
 def _chain(plan: _Plan, local: Frames) -> Frames:
     """Module frames (..., N, 4, 4), parents before children."""
-    frames = np.empty((*local.shape[:-3], 4, 4))
+    if plan.unreached.size:
+        frames = np.full((*local.shape[:-3], 4, 4), np.nan)
+    else:
+        frames = np.empty((*local.shape[:-3], 4, 4))
     frames[..., plan.roots, :, :] = plan.root_frames
     # the parent's connector frame times Rz(phi) Tz(L), for all children at once
     inner = local[..., plan.inner_parent, plan.inner_connector, :, :] @ plan.inner_step
@@ -276,6 +299,9 @@ def joint_states_from_poses(
     configuration's spanning tree. The inverse of the fit in :func:`forward_kinematics`.
     """
     plan = _plan(configuration, geometry.L_mm)
+    if plan.unreached.size:
+        names = ", ".join(repr(configuration.module_ids[i]) for i in plan.unreached)
+        raise StructureError(f"not linked to any dock by locked connections: {names}")
     poses = np.asarray(poses_rad, dtype=np.float64)
     n = len(configuration.module_ids)
     if poses.shape[-2:] != (n, 5):

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from kinematics._types import FloatArray
+from kinematics.assembly import forward_kinematics
 from kinematics.constants import TABLE_I, ModuleGeometry
-from kinematics.replay_geometry import world_frames_from_poses
 from kinematics.replay_report import ReplayReport, TraceSegment
 from topology.configuration import Topology
 
@@ -162,9 +162,9 @@ def _frames(
         rows = [k for k, p in enumerate(picks) if p[1] == seg_index]
         seg = trace[seg_index]
         poses = seg.poses[[picks[k][2] for k in rows]]
-        world = world_frames_from_poses(seg.topology, poses, geometry=geometry)
-        centres[rows] = world.module_T[..., :3, 3]
-        connectors[rows] = world.connector_T[..., :3, 3]
+        world = forward_kinematics(seg.topology, poses_rad=poses, geometry=geometry, unlinked="nan")
+        centres[rows] = world.centers_mm
+        connectors[rows] = world.connector_frames[..., :3, 3]
     for _, seg_index, _ in picks:
         topo = trace[seg_index].topology
         found = next((i for i, t in enumerate(topologies) if t is topo or t == topo), None)

@@ -41,6 +41,7 @@ from typing import Any, Final
 import numpy as np
 
 from kinematics._types import FloatArray
+from kinematics.assembly import forward_kinematics
 from kinematics.collision_body import DEFAULT_BODY, BodyModel
 from kinematics.constants import SLG_NAMES, TABLE_I, ModuleGeometry
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
@@ -55,7 +56,6 @@ from kinematics.replay_checks import (
     earliest,
 )
 from kinematics.replay_events import ConnectionEvents
-from kinematics.replay_geometry import world_frames, world_frames_from_poses
 from kinematics.replay_goal import goal_violation
 from kinematics.replay_report import (
     DEFAULT_TOLERANCES,
@@ -202,13 +202,17 @@ class _Simulator:
     def check_start(self) -> Violation | None:
         times = np.zeros(1)
         slg = np.asarray(self.state.slg_rad)[None]
-        world = world_frames(self.state.topology, slg, geometry=self.geometry)
+        world = forward_kinematics(
+            self.state.topology, slg_rad=slg, geometry=self.geometry, unlinked="nan"
+        )
         found = self._waypoint_problems(
-            0.0, {m: slg[0, i] for i, m in enumerate(self.state.module_ids)}, world.residual_rad[0]
+            0.0,
+            {m: slg[0, i] for i, m in enumerate(self.state.module_ids)},
+            world.pose_residual_rad[0],
         )
         found = None if found is None else (0, found[1])
-        self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses, "start"))
-        geo = self._geometry_checks(times, world.poses, slg, pending=())
+        self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses_rad, "start"))
+        geo = self._geometry_checks(times, world.poses_rad, slg, pending=())
         best = earliest([found, geo])
         return None if best is None else best[1]
 
@@ -400,7 +404,7 @@ class _Simulator:
         self, times: FloatArray, poses: FloatArray, slg: FloatArray, pending: tuple[Any, ...]
     ) -> Found | None:
         topo = self.state.topology
-        world = world_frames_from_poses(topo, poses, geometry=self.geometry)
+        world = forward_kinematics(topo, poses_rad=poses, geometry=self.geometry, unlinked="nan")
         return earliest(
             [
                 check_constraints(topo, times, poses, self.limits),

@@ -11,14 +11,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from kinematics._types import FloatArray
-from kinematics.assembly import forward_kinematics
+from kinematics.alignment import measure_alignment
+from kinematics.assembly import AssemblyPose, forward_kinematics
 from kinematics.collision import collision_free, find_collisions
 from kinematics.collision_body import BodyModel
 from kinematics.constants import SLG_NAMES
 from kinematics.constraints import CONSTRAINT_NAMES, ConstraintLimits, violation_mask
 from kinematics.module import physical_vectors
 from kinematics.motion import MotionModel
-from kinematics.replay_geometry import WorldFrames, face_error, port_frames
 from kinematics.replay_measures import PRIORITY, measure_constraint
 from kinematics.replay_report import ReplayTolerances, Violation
 from topology.configuration import Configuration, Topology
@@ -110,7 +110,7 @@ def check_rates(
 
 
 def check_closure(
-    topology: Topology, times_s: FloatArray, world: WorldFrames, tolerances: ReplayTolerances
+    topology: Topology, times_s: FloatArray, world: AssemblyPose, tolerances: ReplayTolerances
 ) -> Found | None:
     """Every locked connection off the spanning tree stays closed."""
     found: list[Found | None] = []
@@ -118,12 +118,15 @@ def check_closure(
         conn = topology.connections[ci]
         if not conn.locked:
             continue
-        err = face_error(port_frames(topology, world, conn.a), port_frames(topology, world, conn.b))
-        twist = err.deflection_error_rad(conn.deflection_rad)
+        err = measure_alignment(
+            world.port_frame(conn.a),
+            world.port_frame(conn.b),
+            expected_quarters=conn.deflection_quarters,
+        )
         checks = (
-            (err.position_mm, tolerances.closure_mm, "mm", "faces apart"),
-            (err.axis_rad, tolerances.closure_rad, "rad", "axes not opposed"),
-            (twist, tolerances.closure_rad, "rad", "twisted off its deflection"),
+            (err.position_error_mm, tolerances.closure_mm, "mm", "faces apart"),
+            (err.axis_error_rad, tolerances.closure_rad, "rad", "axes not opposed"),
+            (err.deflection_error_rad, tolerances.closure_rad, "rad", "twisted off its deflection"),
         )
         for values, limit, unit, what in checks:
             bad = np.flatnonzero(np.nan_to_num(values, nan=0.0) > limit)

@@ -15,10 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from kinematics._types import FloatArray
+from kinematics.alignment import measure_alignment
+from kinematics.assembly import AssemblyPose, forward_kinematics
 from kinematics.constants import TABLE_I, ModuleGeometry
 from kinematics.motion import MotionModel
 from kinematics.replay_checks import Found
-from kinematics.replay_geometry import face_error, port_frames, world_frames
 from kinematics.replay_report import ReplayTolerances, TraceSegment, Violation
 from topology.configuration import Configuration, Topology
 from topology.errors import StructureError
@@ -121,21 +123,21 @@ class ConnectionEvents:
                     detail=f"cannot connect {a} - {b}: {p} is already connected "
                     f"({'locked' if conn.locked else 'released'})",
                 )
-        world = world_frames(topo, np.asarray(state.slg_rad)[None], geometry=geometry)
-        err = face_error(port_frames(topo, world, a), port_frames(topo, world, b))
+        world = _world(topo, np.asarray(state.slg_rad)[None], geometry)
+        err = measure_alignment(world.port_frame(a), world.port_frame(b))
         claimed = deg_to_rad(float(change.deflection_deg))
-        twist = float(err.deflection_error_rad(claimed)[0])
+        twist = float(err.twist_from_rad(claimed)[0])
         problem = None
         for value, limit, unit, name, what in (
             (
-                float(err.position_mm[0]),
+                float(err.position_error_mm[0]),
                 self.tol.align_position_mm,
                 "mm",
                 "alignment",
                 "face centres apart",
             ),
             (
-                float(err.axis_rad[0]),
+                float(err.axis_error_rad[0]),
                 self.tol.align_axis_rad,
                 "rad",
                 "alignment",
@@ -146,7 +148,7 @@ class ConnectionEvents:
                 self.tol.align_deflection_rad,
                 "rad",
                 "deflection",
-                f"nearest deflection {90 * int(err.nearest_quarters[0])} deg, the plan claims "
+                f"nearest deflection {90 * int(err.quarters[0])} deg, the plan claims "
                 f"{change.deflection_deg} deg",
             ),
         ):
@@ -225,13 +227,13 @@ class ConnectionEvents:
         released = [c for c in topo.connections if not c.locked]
         if not released:
             return state
-        world = world_frames(topo, np.asarray(state.slg_rad)[None], geometry=geometry)
+        world = _world(topo, np.asarray(state.slg_rad)[None], geometry)
         for conn in released:
             try:
-                err = face_error(port_frames(topo, world, conn.a), port_frames(topo, world, conn.b))
+                err = measure_alignment(world.port_frame(conn.a), world.port_frame(conn.b))
             except StructureError:
                 continue
-            apart = float(err.position_mm[0])
+            apart = float(err.position_error_mm[0])
             if not apart <= self.tol.closure_mm:  # NaN (unlinked) also parts
                 state = state.disconnect(conn.a)
         return state
@@ -246,5 +248,10 @@ def _static(
     phase: str,
 ) -> TraceSegment:
     slg = np.repeat(np.asarray(state.slg_rad)[None], 2, axis=0)
-    world = world_frames(state.topology, slg, geometry=geometry)
-    return TraceSegment(index, state.topology, np.array([t0, t1]), world.poses, phase)
+    world = _world(state.topology, slg, geometry)
+    return TraceSegment(index, state.topology, np.array([t0, t1]), world.poses_rad, phase)
+
+
+def _world(topology: Topology, slg_rad: FloatArray, geometry: ModuleGeometry) -> AssemblyPose:
+    """World frames of joint-state samples (S, N, 6); NaN for modules on no dock."""
+    return forward_kinematics(topology, slg_rad=slg_rad, geometry=geometry, unlinked="nan")

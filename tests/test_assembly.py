@@ -168,6 +168,24 @@ def test_unlinked_modules_and_bad_shapes_are_refused() -> None:
         forward_kinematics(load("loop.json"), slg_rad=np.zeros((2, 6)))
 
 
+def test_unlinked_modules_get_nan_geometry_when_asked_and_the_rest_is_unchanged() -> None:
+    # what the simulator needs after a wrong release: the linked modules' frames as
+    # before, NaN for the one that hangs from no dock
+    whole = load("paper_transition/start.json")
+    cfg = whole.set_locked(Port("M_P", "C"), False)
+    fk = forward_kinematics(cfg, unlinked="nan")
+    ref = forward_kinematics(whole)
+    c = cfg.module_ids.index("M_C")
+    linked = [i for i in range(3) if i != c]
+    np.testing.assert_allclose(fk.module_frames[linked], ref.module_frames[linked], atol=1e-12)
+    assert np.isnan(fk.module_frames[c]).all() and np.isnan(fk.connector_frames[c]).all()
+    assert np.isnan(fk.poses_rad[c]).all() and np.isnan(fk.pose_residual_rad[c])
+    topo_only = forward_kinematics(cfg.topology, poses_rad=ref.poses_rad, unlinked="nan")
+    np.testing.assert_allclose(topo_only.module_frames[linked], ref.module_frames[linked])
+    with pytest.raises(StructureError, match="needs slg_rad or poses_rad"):
+        forward_kinematics(cfg.topology)
+
+
 def test_empty_and_dock_only_configurations() -> None:
     from kinematics.assembly_validation import assembly_valid, geometry_problems
     from kinematics.collision import find_collisions

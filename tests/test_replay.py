@@ -320,22 +320,6 @@ def test_samples_respect_max_step() -> None:
     assert np.isfinite(report.duration_s)
 
 
-def test_simulator_geometry_agrees_with_the_assembly_kinematics() -> None:
-    """The simulator's own forward kinematics against kinematics.assembly's, on every
-    state of the golden plan (two implementations of docs/model.md's mating rule)."""
-    from kinematics.assembly import forward_kinematics
-    from kinematics.replay_geometry import world_frames_from_poses
-    from topology.configuration import Configuration
-
-    report = run(golden())
-    for seg in report.trace:
-        cfg = Configuration(seg.topology, np.zeros((len(seg.topology.module_ids), 6)))
-        theirs = forward_kinematics(cfg, poses_rad=seg.poses)
-        mine = world_frames_from_poses(seg.topology, seg.poses)
-        assert np.allclose(mine.module_T, theirs.module_frames, atol=1e-9)
-        assert np.allclose(mine.connector_T, theirs.connector_frames, atol=1e-9)
-
-
 def _rename(plan: Plan, names: dict[str, str]) -> Plan:
     """The same plan with modules renamed everywhere (configurations, waypoints,
     connector changes)."""
