@@ -29,7 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from kinematics.constants import TABLE_I
 from topology.errors import InputError, LinkError
+from topology.units import rad_to_deg
 
 from .channel_map import DEFAULT_CHANNEL_MAP_PATH, load_channel_map
 
@@ -273,9 +275,10 @@ def start_firmware_device(
     cmd += ["--speed", repr(float(speed)), "--seed", str(int(seed))]
     cmd += ["--boot-delay-ms", str(int(boot_delay_ms))]
     if start_slg_deg is not None:
-        if len(start_slg_deg) != 6 or not all(60.0 <= float(a) <= 180.0 for a in start_slg_deg):
+        lo, hi = rad_to_deg(TABLE_I.delta_min_rad), rad_to_deg(TABLE_I.delta_max_rad)
+        if len(start_slg_deg) != 6 or not all(lo <= float(a) <= hi for a in start_slg_deg):
             raise InputError(
-                f"module {module_id}: start angles must be six values in 60..180 deg, "
+                f"module {module_id}: start angles must be six values in {lo:g}..{hi:g} deg, "
                 f"got {list(start_slg_deg)}"
             )
         cmd += ["--start-deg", ",".join(f"{float(a):.6f}" for a in start_slg_deg)]

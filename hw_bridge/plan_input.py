@@ -16,10 +16,10 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from kinematics.constants import CONNECTORS, SLG_NAMES
+from kinematics.constants import CONNECTORS, SLG_NAMES, TABLE_I
 from topology.errors import ConfigurationError, ConfigurationFormatError
 from topology.plan import PlanDocument, PlanStep
-from topology.units import deg_to_rad
+from topology.units import deg_to_rad, rad_to_deg
 
 __all__ = ["ExecutablePlan", "StartModule", "load_plan", "parse_plan"]
 
@@ -99,12 +99,13 @@ def _problems(document: PlanDocument, start: _StartConfiguration) -> list[str]:
         f"start.modules: module id {i!r} appears twice" for i in set(ids) if ids.count(i) > 1
     ]
     known = set(ids)
+    lo, hi = rad_to_deg(TABLE_I.delta_min_rad), rad_to_deg(TABLE_I.delta_max_rad)
     for k, module in enumerate(start.modules):
         for j, angle in enumerate(module.slg_deg):
-            if not 60.0 - 1e-6 <= angle <= 180.0 + 1e-6:
+            if not lo - 1e-6 <= angle <= hi + 1e-6:
                 problems.append(
                     f"start.modules[{k}].slg_deg[{j}]: SLG_{SLG_NAMES[j]} of "
-                    f"{module.id} is {angle:g} deg, outside 60..180"
+                    f"{module.id} is {angle:g} deg, outside {lo:g}..{hi:g}"
                 )
     for i, step in enumerate(document.steps):
         for w, waypoint in enumerate(step.waypoints):

@@ -69,7 +69,16 @@ def test_execute_fails_with_exit_1_when_the_start_does_not_match(
     plan.write_text(json.dumps(doc))
     assert main(["execute", str(plan), "--json"]) == 1
     err = capsys.readouterr().err
-    assert "start.modules[0].slg_deg[2]: SLG_AD of m1 is 200 deg" in err
+    assert "start.modules[0].slg_deg[2]: SLG_AD of m1 is 200 deg, outside 60..180" in err
+
+
+@pytest.mark.parametrize("start", ["60,60,60,60,60,59.9", "180.1,90,90,90,90,90", "90,90"])
+def test_hw_sim_refuses_a_start_outside_the_slg_range(
+    start: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the range is Table I's (kinematics.constants), the same the simulator checks
+    assert main(["hw", "sim", "--modules", "m1", "--start-deg", start]) == 2
+    assert "expected six angles in 60..180 deg" in capsys.readouterr().err
 
 
 def test_execute_bad_input_exits_2_with_a_message(

@@ -19,9 +19,9 @@ from api.cli._common import print_json
 from hw_bridge.codes import SensorStatus
 from hw_bridge.discovery import discover
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
-from kinematics.constants import SLG_NAMES
+from kinematics.constants import SLG_NAMES, TABLE_I
 from topology.errors import InputError
-from topology.units import deg_to_rad
+from topology.units import deg_to_rad, rad_to_deg
 
 __all__ = ["parse_faults", "parse_module_ids", "register", "run_discover", "run_sim"]
 
@@ -112,8 +112,9 @@ def _start(text: str | None) -> np.ndarray | None:
         values = [float(x) for x in text.split(",")]
     except ValueError as exc:
         raise InputError(f"--start-deg {text!r}: {exc}") from exc
-    if len(values) != 6 or not all(60.0 <= v <= 180.0 for v in values):
-        raise InputError(f"--start-deg {text!r}: expected six angles in 60..180 deg")
+    lo, hi = rad_to_deg(TABLE_I.delta_min_rad), rad_to_deg(TABLE_I.delta_max_rad)
+    if len(values) != 6 or not all(lo <= v <= hi for v in values):
+        raise InputError(f"--start-deg {text!r}: expected six angles in {lo:g}..{hi:g} deg")
     return deg_to_rad(np.array(values))
 
 

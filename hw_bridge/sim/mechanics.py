@@ -20,8 +20,8 @@ __all__ = ["REGULAR_SLG_RAD", "MechanicsParams", "ModuleMechanics"]
 
 FloatArray = npt.NDArray[np.float64]
 REGULAR_SLG_RAD = float(np.arccos(-1.0 / 3.0))
-_SLG_MIN_RAD = deg_to_rad(60.0)
-_SLG_MAX_RAD = deg_to_rad(180.0)
+_SLG_MIN_RAD = TABLE_I.delta_min_rad
+_SLG_MAX_RAD = TABLE_I.delta_max_rad
 _JAC_STEP_RAD = 1e-6
 _SETTLE_PERIOD_S = 0.020
 
