@@ -1,9 +1,9 @@
 """Compiled loops of the workspace analysis (numba, cached on disk).
 
-:func:`valid_one` is the all-four-constraints test of :mod:`kinematics.constraints`
-with early exit (cheapest test first) and caller-owned scratch space, so a sweep does
-no allocation per pose. It must agree with ``valid_poses`` exactly; the tests check it
-on large random batches.
+:func:`~kinematics.constraints.valid_one` is the all-four-constraints test of
+:mod:`kinematics.constraints` (the same predicates as ``violation_mask``) with early
+exit and caller-owned scratch space, so a sweep does no allocation per pose. The tests
+check that it agrees with ``valid_poses`` exactly on large random batches.
 
 Parallel loops give each iteration its own scratch arrays and output slots and read
 only inputs that no iteration writes, so results do not depend on the number of
@@ -19,52 +19,9 @@ import numpy as np
 import numpy.typing as npt
 
 from kinematics._types import FloatArray
-from kinematics.constraints import _FACE_EPS, _arcs_cross, _tangent
+from kinematics.constraints import valid_one
 
 __all__ = ["centre_mask", "pair_ws", "refine_cells", "sample_reach", "valid_one"]
-
-_EDGES = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
-_OPPOSITE = (((0, 1), (2, 3)), ((0, 2), (1, 3)), ((0, 3), (1, 2)))
-
-
-@numba.njit(cache=True, fastmath=False)
-def valid_one(
-    v: FloatArray, t: FloatArray, cos_lo: float, cos_hi: float, cos_gap: float, centre: bool
-) -> bool:
-    """All four constraints on role vectors ``v`` (4, 3); ``t`` is (3, 3) scratch."""
-    for i, j in _EDGES:
-        c = v[i, 0] * v[j, 0] + v[i, 1] * v[j, 1] + v[i, 2] * v[j, 2]
-        if c > cos_lo or c < cos_hi:
-            return False
-    ux, uy, uz = v[1, 0] - v[0, 0], v[1, 1] - v[0, 1], v[1, 2] - v[0, 2]
-    wx, wy, wz = v[2, 0] - v[0, 0], v[2, 1] - v[0, 1], v[2, 2] - v[0, 2]
-    zx, zy, zz = v[3, 0] - v[0, 0], v[3, 1] - v[0, 1], v[3, 2] - v[0, 2]
-    det = ux * (wy * zz - wz * zy) - uy * (wx * zz - wz * zx) + uz * (wx * zy - wy * zx)
-    if not det > 0.0:
-        return False
-    for p in range(4):
-        k = 0
-        for q in range(4):
-            if q != p:
-                _tangent(v, p, q, t[k])
-                k += 1
-        for a, b in ((0, 1), (1, 2), (0, 2)):
-            if t[a, 0] * t[b, 0] + t[a, 1] * t[b, 1] + t[a, 2] * t[b, 2] > cos_gap:
-                return False
-        if centre:
-            prev = 0.0
-            for a, b in ((0, 1), (1, 2), (2, 0)):
-                cx = t[a, 1] * t[b, 2] - t[a, 2] * t[b, 1]
-                cy = t[a, 2] * t[b, 0] - t[a, 0] * t[b, 2]
-                cz = t[a, 0] * t[b, 1] - t[a, 1] * t[b, 0]
-                s = cx * v[p, 0] + cy * v[p, 1] + cz * v[p, 2]
-                if abs(s) <= _FACE_EPS or (prev != 0.0 and (s > 0.0) != (prev > 0.0)):
-                    return False
-                prev = s
-    for (a, b), (c, d) in _OPPOSITE:  # noqa: SIM110 (a plain loop compiles in numba)
-        if _arcs_cross(v, a, b, c, d):
-            return False
-    return True
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")

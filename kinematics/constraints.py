@@ -36,9 +36,16 @@ __all__ = [
     "CONSTRAINT_NAMES",
     "DEFAULT_LIMITS",
     "ConstraintLimits",
+    "arm_tangent",
     "check_poses",
     "check_vectors",
     "check_vectors_reference",
+    "clearance_fails",
+    "crossing_fails",
+    "edge_range_fails",
+    "handedness_fails",
+    "pose_vectors_into",
+    "valid_one",
     "valid_poses",
     "violation_mask",
     "violations",
@@ -95,7 +102,8 @@ _FACE_EPS: Final = 1e-12
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
-def _tangent(v: FloatArray, i: int, j: int, out: FloatArray) -> None:
+def arm_tangent(v: FloatArray, i: int, j: int, out: FloatArray) -> None:
+    """Unit tangent (3,) at connector ``i`` of the arc towards ``j`` (its SLG arm)."""
     d = v[i, 0] * v[j, 0] + v[i, 1] * v[j, 1] + v[i, 2] * v[j, 2]
     n2 = 0.0
     for k in range(3):
@@ -106,29 +114,31 @@ def _tangent(v: FloatArray, i: int, j: int, out: FloatArray) -> None:
         out[k] *= inv
 
 
-@numba.njit(cache=True, fastmath=False)
-def _mask_one(v: FloatArray, cos_lo: float, cos_hi: float, cos_gap: float, centre: bool) -> int:
-    mask = 0
+@numba.njit(cache=True, fastmath=False, inline="always")
+def edge_range_fails(v: FloatArray, cos_lo: float, cos_hi: float) -> bool:
+    """``edge_range`` on unit vectors ``v`` (4, 3), limits as cosines (kernel_args)."""
     for i, j in _EDGES:
         c = v[i, 0] * v[j, 0] + v[i, 1] * v[j, 1] + v[i, 2] * v[j, 2]
         if c > cos_lo or c < cos_hi:
-            mask |= _EDGE
-            break
-    t = np.empty((3, 3))
+            return True
+    return False
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def clearance_fails(v: FloatArray, t: FloatArray, cos_gap: float, centre: bool) -> bool:
+    """``clearance`` on unit vectors ``v`` (4, 3); ``t`` is (3, 3) scratch space."""
     for p in range(4):
         k = 0
         for q in range(4):
             if q != p:
-                _tangent(v, p, q, t[k])
+                arm_tangent(v, p, q, t[k])
                 k += 1
-        bad = False
         for a, b in ((0, 1), (1, 2), (0, 2)):
             if t[a, 0] * t[b, 0] + t[a, 1] * t[b, 1] + t[a, 2] * t[b, 2] > cos_gap:
-                bad = True
-        if centre and not bad:
+                return True
+        if centre:
             # every gap below 180 deg <=> the axis lies strictly inside the cone of
             # the three arms: the triple products about the axis share one sign.
-            s = 0.0
             prev = 0.0
             for a, b in ((0, 1), (1, 2), (2, 0)):
                 cx = t[a, 1] * t[b, 2] - t[a, 2] * t[b, 1]
@@ -136,22 +146,56 @@ def _mask_one(v: FloatArray, cos_lo: float, cos_hi: float, cos_gap: float, centr
                 cz = t[a, 0] * t[b, 1] - t[a, 1] * t[b, 0]
                 s = cx * v[p, 0] + cy * v[p, 1] + cz * v[p, 2]
                 if abs(s) <= _FACE_EPS or (prev != 0.0 and (s > 0.0) != (prev > 0.0)):
-                    bad = True
+                    return True
                 prev = s
-        if bad:
-            mask |= _CLEAR
-            break
-    for (a, b), (c, d) in _OPPOSITE:
+    return False
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def crossing_fails(v: FloatArray) -> bool:
+    """``crossing`` on unit vectors ``v`` (4, 3): an opposite pair of arcs intersects."""
+    for (a, b), (c, d) in _OPPOSITE:  # noqa: SIM110 (a plain loop compiles in numba)
         if _arcs_cross(v, a, b, c, d):
-            mask |= _CROSS
-            break
+            return True
+    return False
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def handedness_fails(v: FloatArray) -> bool:
+    """``handedness`` on unit vectors ``v`` (4, 3): eq. (5), det[B-A, C-A, D-A] > 0."""
     ux, uy, uz = v[1, 0] - v[0, 0], v[1, 1] - v[0, 1], v[1, 2] - v[0, 2]
     wx, wy, wz = v[2, 0] - v[0, 0], v[2, 1] - v[0, 1], v[2, 2] - v[0, 2]
     zx, zy, zz = v[3, 0] - v[0, 0], v[3, 1] - v[0, 1], v[3, 2] - v[0, 2]
     det = ux * (wy * zz - wz * zy) - uy * (wx * zz - wz * zx) + uz * (wx * zy - wy * zx)
-    if not det > 0.0:
+    return not det > 0.0
+
+
+@numba.njit(cache=True, fastmath=False)
+def _mask_one(v: FloatArray, cos_lo: float, cos_hi: float, cos_gap: float, centre: bool) -> int:
+    mask = 0
+    if edge_range_fails(v, cos_lo, cos_hi):
+        mask |= _EDGE
+    if clearance_fails(v, np.empty((3, 3)), cos_gap, centre):
+        mask |= _CLEAR
+    if crossing_fails(v):
+        mask |= _CROSS
+    if handedness_fails(v):
         mask |= _HAND
     return mask
+
+
+@numba.njit(cache=True, fastmath=False)
+def valid_one(
+    v: FloatArray, t: FloatArray, cos_lo: float, cos_hi: float, cos_gap: float, centre: bool
+) -> bool:
+    """All four constraints on unit vectors ``v`` (4, 3) with early exit, cheapest test
+    first; ``t`` is (3, 3) caller-owned scratch, so a sweep allocates nothing per pose."""
+    return not (
+        edge_range_fails(v, cos_lo, cos_hi)
+        or handedness_fails(v)
+        or clearance_fails(v, t, cos_gap, centre)
+        or crossing_fails(v)
+    )
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
@@ -179,8 +223,9 @@ def _arcs_cross(v: FloatArray, a: int, b: int, c: int, d: int) -> bool:
     return (m1 > 0.0) == (m2 > 0.0)
 
 
-@numba.njit(cache=True, fastmath=False)
-def _pose_vectors(p: FloatArray, v: FloatArray) -> None:
+@numba.njit(cache=True, fastmath=False, inline="always")
+def pose_vectors_into(p: FloatArray, v: FloatArray) -> None:
+    """Role unit vectors (4, 3) of pose parameters ``p`` (5,) into ``v`` (docs/model.md)."""
     ca = math.cos(p[0])
     v[0, 0], v[0, 1], v[0, 2] = ca, 0.0, math.sin(p[0])
     cb = math.cos(p[1])
@@ -198,7 +243,7 @@ def _mask_poses(
     out = np.empty(n, dtype=np.uint8)
     v = np.empty((4, 3))
     for k in range(n):
-        _pose_vectors(poses[k], v)
+        pose_vectors_into(poses[k], v)
         out[k] = _mask_one(v, cos_lo, cos_hi, cos_gap, centre)
     return out
 

@@ -24,6 +24,7 @@ import numpy.typing as npt
 from kinematics._types import FloatArray, Frames, Poses
 from kinematics.assembly import dock_frame, mating_transform
 from kinematics.constants import CONNECTOR_INDEX, CONNECTORS, OUTER_PARTNER, TABLE_I
+from kinematics.constraints import pose_vectors_into
 from kinematics.module import pose_to_slg, role_permutation, slg_to_pose
 from topology.configuration import Configuration, Topology
 from topology.errors import StructureError
@@ -225,16 +226,7 @@ def _local_frames(
 ) -> FloatArray:
     """(4, 4, 4) connector frames in {O} of physical connectors A..D."""
     role = np.empty((4, 3))
-    ca = math.cos(pose[0])
-    role[0, 0], role[0, 1], role[0, 2] = ca, 0.0, math.sin(pose[0])
-    for r, (phi, theta) in enumerate(((pose[1], pose[2]), (pose[3], pose[4]))):
-        c = math.cos(phi)
-        role[r + 1, 0], role[r + 1, 1], role[r + 1, 2] = (
-            c * math.cos(theta),
-            c * math.sin(theta),
-            math.sin(phi),
-        )
-    role[3, 0], role[3, 1], role[3, 2] = 0.0, 0.0, -1.0
+    pose_vectors_into(pose, role)
     out = np.zeros((4, 4, 4))
     for k in range(4):
         p = role[perm[k]]

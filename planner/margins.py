@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from kinematics._types import FloatArray
-from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
+from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, pose_vectors_into
 from kinematics.module import pose_to_vectors
 
 __all__ = ["N_MARGINS", "pose_margins", "pose_margins_reference"]
@@ -87,14 +87,7 @@ def _margins(
     v = np.empty((4, 3))
     t = np.empty((3, 3))
     for k in range(n):
-        p = poses[k]
-        ca = math.cos(p[0])
-        v[0, 0], v[0, 1], v[0, 2] = ca, 0.0, math.sin(p[0])
-        cb = math.cos(p[1])
-        v[1, 0], v[1, 1], v[1, 2] = cb * math.cos(p[2]), cb * math.sin(p[2]), math.sin(p[1])
-        cc = math.cos(p[3])
-        v[2, 0], v[2, 1], v[2, 2] = cc * math.cos(p[4]), cc * math.sin(p[4]), math.sin(p[3])
-        v[3, 0], v[3, 1], v[3, 2] = 0.0, 0.0, -1.0
+        pose_vectors_into(poses[k], v)
         for e in range(6):
             i, j = _EDGES[e, 0], _EDGES[e, 1]
             c = min(1.0, max(-1.0, v[i, 0] * v[j, 0] + v[i, 1] * v[j, 1] + v[i, 2] * v[j, 2]))

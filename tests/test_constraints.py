@@ -15,6 +15,7 @@ from kinematics.constraints import (
     check_poses,
     check_vectors,
     check_vectors_reference,
+    valid_one,
     valid_poses,
     violations,
 )
@@ -92,6 +93,22 @@ def test_kernel_matches_numpy_reference_on_a_large_batch() -> None:
         for name in CONSTRAINT_NAMES:
             assert np.array_equal(fast[name], ref[name]), name
             assert 0.0 < fast[name].mean() < 1.0 or name == "crossing"
+
+
+def test_the_early_exit_sweep_test_agrees_with_the_named_predicates() -> None:
+    # valid_one (the workspace sweeps' test) and violation_mask share the predicates;
+    # their verdicts must be equal exactly on random poses, valid or not
+    rng = np.random.default_rng(5)
+    poses = rng.uniform(
+        np.radians([-30, -30, 0, -30, 0]), np.radians([90, 90, 360, 90, 360]), (20000, 5)
+    )
+    vectors = pose_to_vectors(poses)
+    scratch = np.empty((3, 3))
+    for limits in (ConstraintLimits(), NO_CENTRE):
+        args = limits.kernel_args()
+        fast = np.array([valid_one(np.ascontiguousarray(v), scratch, *args) for v in vectors])
+        expected = valid_poses(poses, limits)
+        assert np.array_equal(fast, expected) and 0.01 < expected.mean() < 0.9
 
 
 @given(any_pose, st.sampled_from("ABCD"))
