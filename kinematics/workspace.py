@@ -58,6 +58,7 @@ __all__ = [
     "WorkspaceResult",
     "connector_band",
     "pair_workspace",
+    "pose_box",
     "workspace",
 ]
 
@@ -114,6 +115,16 @@ def connector_band(limits: ConstraintLimits = DEFAULT_LIMITS) -> tuple[float, fl
     cells below -30 deg that only the tolerance admits.
     """
     return limits.delta_min_rad - 0.5 * math.pi, limits.delta_max_rad - 0.5 * math.pi
+
+
+def pose_box(limits: ConstraintLimits = DEFAULT_LIMITS) -> tuple[FloatArray, FloatArray]:
+    """Bounds (5,) of (phi_A, phi_B, theta_B, phi_C, theta_C) in rad, lower and upper.
+
+    Every elevation on :func:`connector_band`; eq. (5) with the centre inside puts B
+    at theta in (pi, 2 pi) and C in (0, pi).
+    """
+    lo, hi = connector_band(limits)
+    return np.array([lo, lo, math.pi, lo, 0.0]), np.array([hi, hi, _TWO_PI, hi, math.pi])
 
 
 def _check_fixed(

@@ -27,6 +27,7 @@ from kinematics._types import BoolArray, FloatArray, Poses
 from kinematics.alignment import measure_alignment
 from kinematics.collision import BodyModel
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, valid_poses
+from kinematics.workspace import pose_box
 from planner.assembly import AssemblyModel
 from planner.collide import PLANNING_BODY, Collider
 from topology.parts import Connection
@@ -43,11 +44,11 @@ __all__ = [
 
 #: The planning margin below 180 deg (docs/model.md: x_P is undefined at 180).
 PLANNING_LIMITS: Final = ConstraintLimits(delta_max_rad=math.radians(175.0))
-#: Bounds of the pose parameters (phi_A, phi_B, theta_B, phi_C, theta_C): every
-#: delta_XD = 90 deg + phi_X within [60, 180] deg; eq. (5) puts B at theta in
-#: (180, 360) deg and C in (0, 180) deg.
-POSE_LOWER: Final = np.radians([-30.1, -30.1, 180.0, -30.1, 0.0])
-POSE_UPPER: Final = np.radians([90.0, 90.0, 360.0, 90.0, 180.0])
+#: Bounds of the pose parameters (phi_A, phi_B, theta_B, phi_C, theta_C):
+#: :func:`kinematics.workspace.pose_box` of Table I, the lower elevations 0.1 deg wider
+#: (working poses sit exactly at 60 deg).
+POSE_LOWER: Final = pose_box()[0] - np.radians([0.1, 0.1, 0.0, 0.1, 0.0])
+POSE_UPPER: Final = pose_box()[1]
 _ROLE_PARAMS: Final = {0: (0,), 1: (1, 2, 3, 4), 2: (1, 2, 3, 4), 3: ()}
 
 

@@ -3,7 +3,7 @@
 :func:`workspace_table` samples valid poses (seeded, in memory, cached per set of
 limits) and marks, for each role A, B, C, the cells of a (phi, theta) grid over the
 sphere that the role's connector reaches in {O} (D the input at -z). The grid is
-``cell_deg`` square in (phi, theta); a marked cell is dilated by one cell, so a
+``cell_rad`` square in (phi, theta); a marked cell is dilated by one cell, so a
 direction is rejected only when it lies clearly outside: the tests stay necessary.
 
 * :func:`condition_1` (rotation): every connector that carries a subtree and changes
@@ -30,6 +30,7 @@ from kinematics._types import BoolArray, FloatArray
 from kinematics.constants import TABLE_I
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, valid_poses
 from kinematics.module import pose_to_vectors
+from kinematics.workspace import pose_box
 
 __all__ = ["WorkspaceTable", "condition_1", "condition_2", "workspace_table"]
 
@@ -84,21 +85,19 @@ class WorkspaceTable:
 def workspace_table(
     limits: ConstraintLimits = DEFAULT_LIMITS,
     *,
-    cell_deg: float = 3.0,
+    cell_rad: float = math.radians(3.0),
     samples: int = 300_000,
     seed: int = 0,
 ) -> WorkspaceTable:
     """The workspace table for ``limits`` (computed once per argument set, ~0.2 s)."""
     rng = np.random.default_rng(seed)
-    lo = np.radians([-30.0, -30.0, 180.0, -30.0, 0.0])
-    hi = np.radians([90.0, 90.0, 360.0, 90.0, 180.0])
+    lo, hi = pose_box()  # Table I's box, whatever ``limits`` tighten
     poses = rng.uniform(lo, hi, (samples, 5))
     poses = poses[valid_poses(poses, limits)]
     vectors = pose_to_vectors(poses)
-    cell = math.radians(cell_deg)
-    n_phi, n_theta = round(180.0 / cell_deg), round(360.0 / cell_deg)
+    n_phi, n_theta = round(math.pi / cell_rad), round(2 * math.pi / cell_rad)
     empty = np.zeros((n_phi, n_theta), dtype=bool)
-    table = WorkspaceTable(cell, {}, {}, {})
+    table = WorkspaceTable(cell_rad, {}, {}, {})
     for k, role in enumerate(_ROLES):
         i, j = table._cells(vectors[:, k])
         raw = empty.copy()
