@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from api.preview import render_html
-from kinematics.preview_frames import plan_frames
 from kinematics.replay import DEFAULT_MAX_STEP_RAD, replay
+from kinematics.replay.preview_frames import plan_frames
 from topology.convert import parse_configuration
 from topology.plan import PlanDocument
 

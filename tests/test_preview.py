@@ -14,8 +14,8 @@ import pytest
 from PIL import Image
 
 from api.preview import render_html
-from kinematics.preview_frames import plan_frames
-from kinematics.replay_report import ReplayReport
+from kinematics.replay.preview_frames import plan_frames
+from kinematics.replay.report import ReplayReport
 from tests.system_tools import need_tool
 from tests.test_replay import _halve_times, golden, run
 

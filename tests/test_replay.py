@@ -15,7 +15,7 @@ import pytest
 
 from kinematics.constraints import ConstraintLimits
 from kinematics.replay import replay
-from kinematics.replay_report import ReplayReport
+from kinematics.replay.report import ReplayReport
 from tests.data import make_paper_transition_plan as paper
 from topology.errors import ConfigurationFormatError, StructureError
 from topology.plan import PlanDocument
@@ -277,8 +277,8 @@ def test_releasing_a_released_connection_is_reported() -> None:
 def test_release_of_a_connection_that_is_not_locked() -> None:
     from kinematics.motion import DEFAULT_MOTION
     from kinematics.replay import load_configuration
-    from kinematics.replay_events import ConnectionEvents
-    from kinematics.replay_report import DEFAULT_TOLERANCES
+    from kinematics.replay.events import ConnectionEvents
+    from kinematics.replay.report import DEFAULT_TOLERANCES
     from topology.plan import PlanStep
 
     goal = load_configuration(golden()["goal"], where="goal")  # M_P.C - M_C.D released

@@ -11,7 +11,7 @@ from rich.table import Table
 from rich.text import Text
 
 from api.cli._common import read_json_text
-from kinematics.replay_report import ReplayReport, Violation
+from kinematics.replay.report import ReplayReport, Violation
 from topology.errors import InputError
 from topology.plan import ConnectionChange, PlanDocument
 

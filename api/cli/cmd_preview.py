@@ -9,8 +9,8 @@ from typing import Any
 from api.cli._plans import console, print_report, read_plan
 from api.cli.cmd_replay import add_replay_flags, replay_from_args
 from api.preview import render_html, write_png_frames
-from kinematics.preview_frames import plan_frames
-from kinematics.replay_report import ReplayReport
+from kinematics.replay.preview_frames import plan_frames
+from kinematics.replay.report import ReplayReport
 from topology.errors import InputError
 from topology.plan import PlanDocument
 

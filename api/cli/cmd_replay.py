@@ -10,7 +10,7 @@ from api.cli._common import add_limit_flags, limits_from_args, print_json
 from api.cli._plans import console, print_report, read_plan
 from kinematics.motion import DEFAULT_MOTION, MotionModel
 from kinematics.replay import DEFAULT_MAX_STEP_RAD, replay
-from kinematics.replay_report import ReplayReport
+from kinematics.replay.report import ReplayReport
 from topology.errors import InputError
 from topology.plan import PlanDocument
 from topology.units import deg_to_rad, rad_to_deg

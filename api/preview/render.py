@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from kinematics.constants import SLG_PAIRS, TABLE_I
-from kinematics.preview_frames import PlanFrames
+from kinematics.replay.preview_frames import PlanFrames
 
 __all__ = ["render_html", "write_png_frames"]
 

@@ -26,7 +26,7 @@ from topology.parts import Port
 from topology.plan import PlanDocument
 
 if TYPE_CHECKING:
-    from kinematics.replay_report import ReplayReport
+    from kinematics.replay.report import ReplayReport
 
 __all__ = [
     "EXAMPLES",
@@ -246,7 +246,7 @@ def replay_report(plan: dict[str, Any], options: dict[str, Any]) -> dict[str, An
 def preview_html(plan: dict[str, Any], options: dict[str, Any]) -> str:
     """The standalone HTML animation of a plan (``modur preview``'s page)."""
     from api.preview import render_html
-    from kinematics.preview_frames import plan_frames
+    from kinematics.replay.preview_frames import plan_frames
 
     report = _replay(plan, options)
     data = plan_frames(report).to_json(report)

@@ -47,7 +47,7 @@ from kinematics.constants import SLG_NAMES, TABLE_I, ModuleGeometry
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
 from kinematics.module import pose_to_slg, slg_to_pose
 from kinematics.motion import DEFAULT_MOTION, MotionModel
-from kinematics.replay_checks import (
+from kinematics.replay.checks import (
     Found,
     check_closure,
     check_collisions,
@@ -55,9 +55,9 @@ from kinematics.replay_checks import (
     check_rates,
     earliest,
 )
-from kinematics.replay_events import ConnectionEvents
-from kinematics.replay_goal import goal_violation
-from kinematics.replay_report import (
+from kinematics.replay.events import ConnectionEvents
+from kinematics.replay.goal import goal_violation
+from kinematics.replay.report import (
     DEFAULT_TOLERANCES,
     CheckResult,
     ReplayReport,

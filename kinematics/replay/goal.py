@@ -19,7 +19,7 @@ import numpy as np
 from networkx.algorithms.isomorphism import GraphMatcher
 
 from kinematics.constants import SLG_NAMES
-from kinematics.replay_report import Violation
+from kinematics.replay.report import Violation
 from topology.canonical import canonical_key, module_mapping, topology_graph
 from topology.configuration import Configuration, Topology
 

@@ -20,8 +20,8 @@ from kinematics.alignment import measure_alignment
 from kinematics.assembly import AssemblyPose, forward_kinematics
 from kinematics.constants import TABLE_I, ModuleGeometry
 from kinematics.motion import MotionModel
-from kinematics.replay_checks import Found
-from kinematics.replay_report import ReplayTolerances, TraceSegment, Violation
+from kinematics.replay.checks import Found
+from kinematics.replay.report import ReplayTolerances, TraceSegment, Violation
 from topology.configuration import Configuration, Topology
 from topology.errors import StructureError
 from topology.parts import Port

@@ -21,7 +21,7 @@ import numpy as np
 from kinematics._types import FloatArray
 from kinematics.assembly import forward_kinematics
 from kinematics.constants import TABLE_I, ModuleGeometry
-from kinematics.replay_report import ReplayReport, TraceSegment
+from kinematics.replay.report import ReplayReport, TraceSegment
 from topology.configuration import Topology
 
 __all__ = ["PlanFrames", "plan_frames"]

@@ -19,8 +19,8 @@ from kinematics.constants import SLG_NAMES
 from kinematics.constraints import CONSTRAINT_NAMES, ConstraintLimits, violation_mask
 from kinematics.module import physical_vectors
 from kinematics.motion import MotionModel
-from kinematics.replay_measures import PRIORITY, measure_constraint
-from kinematics.replay_report import ReplayTolerances, Violation
+from kinematics.replay.measures import PRIORITY, measure_constraint
+from kinematics.replay.report import ReplayTolerances, Violation
 from topology.configuration import Configuration, Topology
 from topology.errors import StructureError
 from topology.parts import Connection, Port
