@@ -9,6 +9,6 @@ PlanningCancelled).
 
 from planner.options import ALL_MODULES, PlanOptions
 from planner.paths import PLANNERS
-from planner.planning import plan
+from planner.reconfigure import plan
 
 __all__ = ["ALL_MODULES", "PLANNERS", "PlanOptions", "plan"]

@@ -295,7 +295,7 @@ def plan_job(
 def warm_up() -> None:
     """In a fresh planning process: load the planner before the first job needs it."""
     import planner
-    import planner.planning  # noqa: F401
+    import planner.reconfigure  # noqa: F401
 
 
 def example_start() -> dict[str, Any]:
