@@ -116,6 +116,40 @@ def test_fk_json_shape(capsys: pytest.CaptureFixture[str]) -> None:
     assert dock["modules"] == ["dock_P", "M_P"] and dock["connectors"] == [None, "D"]
 
 
+def test_fk_table_prints_centres_connector_frames_and_every_closure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from kinematics.assembly import forward_kinematics
+    from kinematics.constants import CONNECTORS
+    from topology.convert import parse_configuration
+
+    # M_C's SLG_AB 1 deg off: the loop M_C.C - M_R.B opens, the tree stays closed
+    data = json.loads((EXAMPLES / "paper_transition/connected.json").read_text())
+    m_c = next(m for m in data["modules"] if m["id"] == "M_C")
+    m_c["slg_deg"][0] += 1.0
+    path = write(tmp_path, "open.json", json.dumps(data))
+    assert main(["fk", path]) == 0
+    out = capsys.readouterr().out.splitlines()
+    fk = forward_kinematics(parse_configuration(json.dumps(data)))
+    rows = {line.split()[0]: line for line in out if line.split()}
+    for i, module_id in enumerate(fk.configuration.module_ids):
+        centre = [float(v) for v in rows[module_id].split()[2:5]]
+        np.testing.assert_allclose(centre, fk.centers_mm[i], atol=0.006)  # printed to 0.01 mm
+        for k, c in enumerate(CONNECTORS):
+            fields = rows[f"{module_id}.{c}"].replace("(", " ").replace(")", " ").replace(",", " ")
+            values = [float(v) for v in fields.split()[1:]]
+            frame = fk.connector_frames[i, k]
+            np.testing.assert_allclose(values[:3], frame[:3, 3], atol=0.006)
+            np.testing.assert_allclose(values[3:6], frame[:3, 2], atol=6e-4)  # to 0.001
+            np.testing.assert_allclose(values[6:9], frame[:3, 0], atol=6e-4)
+    closures = [line for line in out if line.startswith(("tree ", "loop "))]
+    assert len(closures) == len(fk.configuration.connections) == 5
+    assert sum(line.startswith("loop ") for line in closures) == 2
+    opened = next(line for line in closures if "M_C.C - M_R.B" in line)
+    assert opened.startswith("loop ") and float(opened.split(": ")[1].split()[0]) > 0.5
+    assert all(": 0.000 mm, axis 0.000 deg, twist 0.000 deg" in line for line in closures[:2])
+
+
 def test_fk_reports_an_unlinked_module(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     data = json.loads((EXAMPLES / "chains/chain_2.json").read_text())
     data["connections"][1]["locked"] = False

@@ -13,7 +13,7 @@ from kinematics.assembly import AssemblyPose, forward_kinematics
 from kinematics.constants import CONNECTORS
 from topology.units import rad_to_deg
 
-__all__ = ["fk_json", "register", "run"]
+__all__ = ["fk_json", "fk_table", "register", "run"]
 
 _DECIMALS = 6
 
@@ -84,15 +84,45 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(fk_json(fk))
         return 0
+    for line in fk_table(fk):
+        print(line)
+    return 0
+
+
+def fk_table(fk: AssemblyPose) -> list[str]:
+    """The table of ``modur fk``: module centres, connector frames, every connection's
+    closure (mm, degrees)."""
     cfg = fk.configuration
-    print(f"{'module':<12} {'input':<5} {'x_mm':>10} {'y_mm':>10} {'z_mm':>10}")
+    lines = [f"{'module':<12} {'input':<5} {'x_mm':>10} {'y_mm':>10} {'z_mm':>10}"]
     for i, module_id in enumerate(cfg.module_ids):
         x, y, z = fk.centers_mm[i]
-        print(f"{module_id:<12} {cfg.tree.input_connector[i]:<5} {x:10.2f} {y:10.2f} {z:10.2f}")
-    for k in cfg.tree.off_tree:
-        conn = cfg.connections[k]
-        print(
-            f"loop {conn}: closure {fk.closure.position_error_mm[k]:.3f} mm, "
-            f"{rad_to_deg(float(fk.closure.axis_error_rad[k])):.3f} deg"
+        lines.append(
+            f"{module_id:<12} {cfg.tree.input_connector[i]:<5} {x:10.2f} {y:10.2f} {z:10.2f}"
         )
-    return 0
+    lines += [
+        "",
+        f"{'connector':<14} {'x_mm':>10} {'y_mm':>10} {'z_mm':>10}  {'z axis':<24} x axis",
+    ]
+    for i, module_id in enumerate(cfg.module_ids):
+        for k, c in enumerate(CONNECTORS):
+            f = fk.connector_frames[i, k]
+            x, y, z = f[:3, 3]
+            lines.append(
+                f"{module_id + '.' + c:<14} {x:10.2f} {y:10.2f} {z:10.2f}  "
+                f"{_axis(f[:3, 2]):<24} {_axis(f[:3, 0])}"
+            )
+    lines += ["", "connection closures (0 along the tree; a loop's mismatch off it)"]
+    off_tree = set(cfg.tree.off_tree)
+    closure = fk.closure
+    for k, conn in enumerate(cfg.connections):
+        kind = "loop" if k in off_tree else "tree"
+        lines.append(
+            f"{kind} {conn}: {float(closure.position_error_mm[k]):.3f} mm, axis "
+            f"{rad_to_deg(float(closure.axis_error_rad[k])):.3f} deg, twist "
+            f"{rad_to_deg(float(closure.deflection_error_rad[k])):.3f} deg"
+        )
+    return lines
+
+
+def _axis(v: Any) -> str:
+    return "(" + ", ".join(f"{round(float(x), 3) + 0.0:+.3f}" for x in v) + ")"  # no -0.000
