@@ -13,7 +13,11 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["DEFAULT_MOTION", "MotionModel"]
+__all__ = ["DEFAULT_MOTION", "SAMPLE_STEP_RAD", "MotionModel"]
+
+SAMPLE_STEP_RAD: Final = math.radians(0.5)
+"""Largest change of any SLG between two samples the simulator checks by default
+(0.5 deg: under 1 mm at a face); the planner verifies its motions at the same step."""
 
 
 @dataclass(frozen=True, kw_only=True)

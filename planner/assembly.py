@@ -248,6 +248,8 @@ def _local_frames(
     return out
 
 
+# A second assembly kinematics on purpose: it runs inside the compiled IK residual;
+# kinematics.assembly.forward_kinematics is the reference it is tested against.
 @numba.njit(cache=True)
 def _fk(
     poses: FloatArray,

@@ -19,14 +19,14 @@ from typing import Final
 import numpy as np
 
 from kinematics._types import FloatArray
-from kinematics.motion import DEFAULT_MOTION, MotionModel
+from kinematics.motion import DEFAULT_MOTION, SAMPLE_STEP_RAD, MotionModel
 from planner.space import MotionSpace, closure_errors
 from topology.errors import PathPlanningError
 
 __all__ = ["RATE_MARGIN", "VERIFY_STEP_RAD", "densify", "segment_samples", "timed", "verify"]
 
 #: The simulator's sampling step between waypoints (its default, 0.5 deg).
-VERIFY_STEP_RAD: Final = math.radians(0.5)
+VERIFY_STEP_RAD: Final = SAMPLE_STEP_RAD
 #: Waypoint segments are timed this much slower than the fastest SLG allows.
 RATE_MARGIN: Final = 1.02
 _MAX_SAMPLES: Final = 100_000

@@ -1,5 +1,8 @@
 """Measured values behind a failed module constraint, for the replay report.
 
+A second computation of the constraints on purpose: the judge is
+:func:`kinematics.constraints.violation_mask`; these are the numbers a person reads.
+
 :func:`kinematics.constraints.check_poses` says which constraint fails; this module
 says by how much and where (which SLG, connector or pair of arcs), for one module at
 one sample. All functions take the physical connector vectors (4, 3) of one module.

@@ -46,7 +46,7 @@ from kinematics.collision_body import DEFAULT_BODY, BodyModel
 from kinematics.constants import SLG_NAMES, TABLE_I, ModuleGeometry
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
 from kinematics.module import pose_to_slg, slg_to_pose
-from kinematics.motion import DEFAULT_MOTION, MotionModel
+from kinematics.motion import DEFAULT_MOTION, SAMPLE_STEP_RAD, MotionModel
 from kinematics.replay.checks import (
     Found,
     check_closure,
@@ -75,7 +75,7 @@ from topology.units import deg_to_rad
 
 __all__ = ["DEFAULT_MAX_STEP_RAD", "load_configuration", "replay"]
 
-DEFAULT_MAX_STEP_RAD: Final = math.radians(0.5)
+DEFAULT_MAX_STEP_RAD: Final = SAMPLE_STEP_RAD
 """Largest change of any SLG between two samples (0.5 deg: under 1 mm at a face)."""
 _MAX_SAMPLES: Final = 100_000
 
