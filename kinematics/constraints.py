@@ -9,9 +9,16 @@
 4. ``handedness``: eq. (5), ``det[B - A, C - A, D - A] > 0``.
 
 All four are invariant under the relabeling of docs/model.md, so a shape is valid or
-not whichever connector is the input. The checks run in a compiled kernel (numba)
-over arrays of poses; :func:`check_vectors_reference` is the plain-numpy version the
-kernel is tested against.
+not whichever connector is the input. Each is one compiled predicate here
+(:func:`edge_range_fails`, :func:`clearance_fails`, :func:`crossing_fails`,
+:func:`handedness_fails`): the named mask (:func:`violation_mask`) and the workspace
+sweeps' early-exit test (:func:`valid_one`) are built from them, with the limits of
+:class:`ConstraintLimits` (Table I's by default). Changing a constraint (the clearance
+reading is a hypothesis) means changing its predicate here and its plain-numpy oracle
+:func:`check_vectors_reference`, which the tests hold equal; the planner's signed
+margins (``planner/margins.py``, guides for inverse kinematics, tested to imply
+validity) and the replay report's measures (``kinematics/replay/measures.py``) say
+by how much and follow it.
 
 >>> import numpy as np
 >>> violations(np.radians([[0, 11.6, -175.4, 33.8, 53.0], [0, 0, 270, 0, 90]]))
