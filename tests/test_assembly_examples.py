@@ -6,6 +6,8 @@ import importlib.util
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
+
 from topology import Port, canonical_key, parse_configuration, parse_document
 from topology.document import document_from_data
 
@@ -25,7 +27,14 @@ def test_committed_examples_match_the_generator() -> None:
     committed = {p.relative_to(EXAMPLES).as_posix() for p in EXAMPLES.rglob("*.json")}
     assert committed == set(made)
     for rel, data in made.items():
-        assert parse_document((EXAMPLES / rel).read_text()) == document_from_data(data), rel
+        mine, theirs = parse_document((EXAMPLES / rel).read_text()), document_from_data(data)
+        # structure exactly; the joint states (least-squares fits) to 1e-5 deg, since
+        # another CPU's floating point gives other last digits (1e-7 deg seen)
+        assert [m.id for m in mine.modules] == [m.id for m in theirs.modules], rel
+        for a, b in zip(mine.modules, theirs.modules, strict=True):
+            assert np.allclose(a.slg_deg, b.slg_deg, rtol=0, atol=1e-5), (rel, a.id)
+        strip = {"modules": {"__all__": {"slg_deg"}}}
+        assert mine.model_dump(exclude=strip) == theirs.model_dump(exclude=strip), rel
 
 
 def test_the_transition_examples_tell_the_papers_story() -> None:
