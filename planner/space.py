@@ -24,9 +24,11 @@ import numpy as np
 import numpy.typing as npt
 
 from kinematics._types import BoolArray, FloatArray, Poses
+from kinematics.alignment import measure_alignment
 from kinematics.collision import BodyModel
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, valid_poses
-from planner.assembly import AssemblyModel, mate_transform
+from kinematics.workspace import pose_box
+from planner.assembly import AssemblyModel
 from planner.collide import PLANNING_BODY, Collider
 from topology.parts import Connection
 
@@ -42,11 +44,11 @@ __all__ = [
 
 #: The planning margin below 180 deg (docs/model.md: x_P is undefined at 180).
 PLANNING_LIMITS: Final = ConstraintLimits(delta_max_rad=math.radians(175.0))
-#: Bounds of the pose parameters (phi_A, phi_B, theta_B, phi_C, theta_C): every
-#: delta_XD = 90 deg + phi_X within [60, 180] deg; eq. (5) puts B at theta in
-#: (180, 360) deg and C in (0, 180) deg.
-POSE_LOWER: Final = np.radians([-30.1, -30.1, 180.0, -30.1, 0.0])
-POSE_UPPER: Final = np.radians([90.0, 90.0, 360.0, 90.0, 180.0])
+#: Bounds of the pose parameters (phi_A, phi_B, theta_B, phi_C, theta_C):
+#: :func:`kinematics.workspace.pose_box` of Table I, the lower elevations 0.1 deg wider
+#: (working poses sit exactly at 60 deg).
+POSE_LOWER: Final = pose_box()[0] - np.radians([0.1, 0.1, 0.0, 0.1, 0.0])
+POSE_UPPER: Final = pose_box()[1]
 _ROLE_PARAMS: Final = {0: (0,), 1: (1, 2, 3, 4), 2: (1, 2, 3, 4), 3: ()}
 
 
@@ -103,17 +105,24 @@ def frozen_parameters(model: AssemblyModel) -> BoolArray:
 
 
 def closure_errors(model: AssemblyModel, conn_T: FloatArray) -> FloatArray:
-    """Per loop-closing connection, (position mm, axis rad, twist rad) errors; (K, 3)."""
-    out = np.zeros((len(model.off_tree), 3))
-    for k, loop in enumerate(model.off_tree):
-        a = conn_T[loop.module_a, loop.connector_a]
-        b = loop.dock_T if loop.module_b < 0 else conn_T[loop.module_b, loop.connector_b]
-        assert b is not None
-        expected = a @ mate_transform(loop.deflection_rad, 0.0)
-        out[k, 0] = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
-        out[k, 1] = float(np.arccos(np.clip(-a[:3, 2] @ b[:3, 2], -1.0, 1.0)))
-        out[k, 2] = float(np.arccos(np.clip(expected[:3, 0] @ b[:3, 0], -1.0, 1.0)))
-    return out
+    """Per loop-closing connection, (position mm, axis rad, twist rad) errors; (K, 3).
+
+    The measure is :func:`kinematics.alignment.measure_alignment` against the loop's
+    deflection.
+    """
+    if not model.off_tree:
+        return np.zeros((0, 3))
+    a = np.stack([conn_T[loop.module_a, loop.connector_a] for loop in model.off_tree])
+    b = np.stack(
+        [
+            loop.dock_T if loop.dock_T is not None else conn_T[loop.module_b, loop.connector_b]
+            for loop in model.off_tree
+        ]
+    )
+    m = measure_alignment(
+        a, b, expected_quarters=[loop.deflection_quarters for loop in model.off_tree]
+    )
+    return np.stack([m.position_error_mm, m.axis_error_rad, m.deflection_error_rad], axis=-1)
 
 
 @dataclass(eq=False)

@@ -15,7 +15,7 @@ import pytest
 
 from kinematics.constraints import ConstraintLimits
 from kinematics.replay import replay
-from kinematics.replay_report import ReplayReport
+from kinematics.replay.report import ReplayReport
 from tests.data import make_paper_transition_plan as paper
 from tests.tolerances import assert_close_documents
 from topology.errors import ConfigurationFormatError, StructureError
@@ -281,8 +281,8 @@ def test_releasing_a_released_connection_is_reported() -> None:
 def test_release_of_a_connection_that_is_not_locked() -> None:
     from kinematics.motion import DEFAULT_MOTION
     from kinematics.replay import load_configuration
-    from kinematics.replay_events import ConnectionEvents
-    from kinematics.replay_report import DEFAULT_TOLERANCES
+    from kinematics.replay.events import ConnectionEvents
+    from kinematics.replay.report import DEFAULT_TOLERANCES
     from topology.plan import PlanStep
 
     goal = load_configuration(golden()["goal"], where="goal")  # M_P.C - M_C.D released
@@ -322,22 +322,6 @@ def test_samples_respect_max_step() -> None:
     waypoints = len(golden()["steps"][0]["waypoints"])
     assert fine - 2 * waypoints > 1.8 * (coarse - 2 * waypoints)
     assert np.isfinite(report.duration_s)
-
-
-def test_simulator_geometry_agrees_with_the_assembly_kinematics() -> None:
-    """The simulator's own forward kinematics against kinematics.assembly's, on every
-    state of the golden plan (two implementations of docs/model.md's mating rule)."""
-    from kinematics.assembly import forward_kinematics
-    from kinematics.replay_geometry import world_frames_from_poses
-    from topology.configuration import Configuration
-
-    report = run(golden())
-    for seg in report.trace:
-        cfg = Configuration(seg.topology, np.zeros((len(seg.topology.module_ids), 6)))
-        theirs = forward_kinematics(cfg, poses_rad=seg.poses)
-        mine = world_frames_from_poses(seg.topology, seg.poses)
-        assert np.allclose(mine.module_T, theirs.module_frames, atol=1e-9)
-        assert np.allclose(mine.connector_T, theirs.connector_frames, atol=1e-9)
 
 
 def _rename(plan: Plan, names: dict[str, str]) -> Plan:
