@@ -10,7 +10,9 @@ Measured on warmed workers (every worker has loaded the planner first), medians 
 - wall time on a Dask cluster (a scheduler and worker processes of one thread each, on
   loopback) with 1 worker and with 2 workers, and their ratio;
 - the overhead per job of Dask against the local pool: (Dask wall - local wall) / jobs,
-  both with one worker process.
+  both with one worker process, on ``--tiny`` jobs whose goal is their start (planned in a
+  few milliseconds), so that the dispatch is measured and not the planner's noise; and
+  the same difference on the 40 planning jobs.
 """
 
 from __future__ import annotations
@@ -48,6 +50,12 @@ def _jobs(seeds: int) -> list[Job]:
     os.chdir(ROOT)  # the list names its files relative to the checkout
     problems = [p for p in load_problems(ROOT / "bench/problems/problems.json") if p.name in SMALL]
     return [Job(p, s) for p in problems for s in range(seeds)]
+
+
+def _tiny(n: int) -> list[Job]:
+    paper = next(p for p in load_problems(ROOT / "bench/problems/problems.json"))
+    same = type(paper)(paper.name, paper.start, paper.start)
+    return [Job(same, s) for s in range(n)]
 
 
 def _args(job: Job) -> tuple[Any, ...]:
@@ -99,15 +107,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--tiny", type=int, default=200)
     args = parser.parse_args()
     jobs = _jobs(args.seeds)
+    tiny = _tiny(args.tiny)
     n = len(jobs)
-    local, one, two = [], [], []
+    local, one, two, tiny_local, tiny_dask = [], [], [], [], []
     for _ in range(args.runs):
+        tiny_local.append(local_wall(tiny))
+        tiny_dask.append(dask_wall(tiny, 1))
         local.append(local_wall(jobs))
         one.append(dask_wall(jobs, 1))
         two.append(dask_wall(jobs, 2))
-    med = {k: statistics.median(v) for k, v in (("local", local), ("one", one), ("two", two))}
+    med = {
+        k: statistics.median(v)
+        for k, v in (
+            ("local", local),
+            ("one", one),
+            ("two", two),
+            ("tiny_local", tiny_local),
+            ("tiny_dask", tiny_dask),
+        )
+    }
     figures = {
         "machine": platform.processor() or platform.machine(),
         "jobs": n,
@@ -117,14 +138,18 @@ def main() -> None:
         "dask_1_worker_s": med["one"],
         "dask_2_workers_s": med["two"],
         "speed_up_2_over_1": med["one"] / med["two"],
-        "dask_overhead_per_job_ms": 1000 * (med["one"] - med["local"]) / n,
-        "all_s": {"local": local, "dask_1": one, "dask_2": two},
+        "planning_jobs_dask_minus_local_per_job_ms": 1000 * (med["one"] - med["local"]) / n,
+        "tiny_jobs": len(tiny),
+        "tiny_local_s": med["tiny_local"],
+        "tiny_dask_s": med["tiny_dask"],
+        "dask_overhead_per_job_ms": 1000 * (med["tiny_dask"] - med["tiny_local"]) / len(tiny),
+        "all_s": {"local": local, "dask_1": one, "dask_2": two, "tiny": [tiny_local, tiny_dask]},
     }
     print(json.dumps(figures, indent=1))
     print(
         f"{n} jobs: local pool {med['local']:.1f} s, Dask 1 worker {med['one']:.1f} s, "
         f"2 workers {med['two']:.1f} s (x{figures['speed_up_2_over_1']:.2f}); Dask overhead "
-        f"{figures['dask_overhead_per_job_ms']:.0f} ms per job"
+        f"{figures['dask_overhead_per_job_ms']:.1f} ms per job (tiny jobs)"
     )
 
 
