@@ -17,12 +17,16 @@ from kinematics.module import pose_to_slg, slg_to_pose
 from tests.service_doubles import doubles_domain, paper_start
 
 TERMINAL = {"succeeded", "failed", "cancelled", "aborted", "interrupted"}
+#: Every POST says it is JSON, also one without a body (``/estop``, ``/cancel``).
+JSON = {"content-type": "application/json"}
+#: The Host the test client names (the service answers only to its own names).
+BASE_URL = "http://127.0.0.1"
 
 
 @contextmanager
 def service_client(db_path: Path, **settings: Any) -> Iterator[TestClient]:
     app = create_app(ServiceSettings(db_path=db_path, **settings), domain=doubles_domain())
-    with TestClient(app, raise_server_exceptions=False) as client:
+    with TestClient(app, base_url=BASE_URL, raise_server_exceptions=False) as client:
         yield client
 
 

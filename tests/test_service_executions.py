@@ -12,10 +12,10 @@ import pytest
 from fastapi.testclient import TestClient
 
 from tests.service_doubles import golden_plan, paper_start
-from tests.service_fixtures import moved_goal, service_client, wait_final, wait_status
+from tests.service_fixtures import JSON, moved_goal, service_client, wait_final, wait_status
 
 TOKEN = "test-token-0123"
-AUTH = {"Authorization": f"Bearer {TOKEN}"}
+AUTH = {"Authorization": f"Bearer {TOKEN}", **JSON}
 
 
 @pytest.fixture
@@ -183,7 +183,7 @@ def test_robot_routes_need_the_token(client: TestClient) -> None:
             assert r.status_code == 401, (path, headers)
             assert r.json()["code"] == "unauthorized"
             assert r.headers["www-authenticate"].startswith("Bearer")
-    assert client.post("/executions/exec_x/abort").status_code == 401
+    assert client.post("/executions/exec_x/abort", headers=JSON).status_code == 401
     assert client.get("/robot").status_code == 200  # reading is open
 
 
@@ -195,7 +195,7 @@ def test_execution_of_an_unfinished_or_unknown_plan(client: TestClient) -> None:
     ).headers["location"]
     r = client.post("/executions", json={"plan_id": location.rsplit("/", 1)[1]}, headers=AUTH)
     assert r.status_code == 409 and r.json()["code"] == "plan_not_succeeded"
-    client.post(location + "/cancel")
+    client.post(location + "/cancel", headers=JSON)
 
 
 def test_execution_events(client: TestClient) -> None:

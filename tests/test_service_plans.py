@@ -9,7 +9,13 @@ import pytest
 from fastapi.testclient import TestClient
 
 from tests.service_doubles import SEED_BUG, SEED_CRASH, SEED_NO_PLAN, paper_start
-from tests.service_fixtures import plan_request, service_client, wait_final, wait_status
+from tests.service_fixtures import (
+    JSON,
+    plan_request,
+    service_client,
+    wait_final,
+    wait_status,
+)
 
 PROBLEM = "application/problem+json"
 
@@ -145,29 +151,31 @@ def test_invalid_problem_is_a_failed_plan(client: TestClient) -> None:
 def test_cancel_stops_a_running_planner(client: TestClient) -> None:
     location = client.post("/plans", json=plan_request(max_expansions=100_000)).headers["location"]
     wait_status(client, location, "running")
-    r = client.post(location + "/cancel")
+    r = client.post(location + "/cancel", headers=JSON)
     assert r.status_code in (200, 202) and r.json()["cancel_requested"] is True
     done = wait_final(client, location, timeout_s=5.0)
     assert done["status"] == "cancelled"
     assert done["stats"]["nodes_expanded"] < 100_000
-    assert client.post(location + "/cancel").status_code == 200  # cancelling again is fine
+    assert (
+        client.post(location + "/cancel", headers=JSON).status_code == 200
+    )  # cancelling again is fine
 
 
 def test_cancel_of_a_queued_plan_is_immediate(client: TestClient) -> None:
     blocker = client.post("/plans", json=plan_request(max_expansions=100_000)).headers["location"]
     wait_status(client, blocker, "running")
     queued = client.post("/plans", json=plan_request()).headers["location"]
-    r = client.post(queued + "/cancel")
+    r = client.post(queued + "/cancel", headers=JSON)
     assert r.status_code == 200 and r.json()["status"] == "cancelled"
     assert client.get(queued).json()["status"] == "cancelled"
-    client.post(blocker + "/cancel")
+    client.post(blocker + "/cancel", headers=JSON)
     assert wait_final(client, blocker)["status"] == "cancelled"
 
 
 def test_cancel_of_a_finished_plan_is_409(client: TestClient) -> None:
     location = client.post("/plans", json=plan_request()).headers["location"]
     wait_final(client, location)
-    _problem(client.post(location + "/cancel"), 409, "plan_finished")
+    _problem(client.post(location + "/cancel", headers=JSON), 409, "plan_finished")
 
 
 def test_time_limit_stops_the_planner(client: TestClient) -> None:

@@ -18,7 +18,7 @@ from fastapi.testclient import TestClient
 
 from api.service import ServiceSettings, create_app
 from api.service.core_adapters import EXAMPLES, topology_differences
-from tests.service_fixtures import wait_final
+from tests.service_fixtures import BASE_URL, wait_final
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -31,7 +31,9 @@ def _example(name: str) -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     db = tmp_path_factory.mktemp("real") / "db.sqlite3"
-    with TestClient(create_app(ServiceSettings(db_path=db)), raise_server_exceptions=False) as c:
+    with TestClient(
+        create_app(ServiceSettings(db_path=db)), base_url=BASE_URL, raise_server_exceptions=False
+    ) as c:
         yield c
 
 

@@ -22,7 +22,7 @@ import pytest
 
 from api.cli.main import main as modur_main
 from tests.service_doubles import paper_start
-from tests.service_fixtures import moved_goal, wait_final, wait_status
+from tests.service_fixtures import JSON, moved_goal, wait_final, wait_status
 
 ROOT = Path(__file__).resolve().parent.parent
 TOKEN = "process-token-42"
@@ -48,6 +48,7 @@ class Server:
         self.url = line.split("listening on ", 1)[1].split()[0]
         assert self.url.startswith("http://127.0.0.1:")
         self.http = httpx.Client(base_url=self.url, timeout=10.0)
+        self.port = int(self.url.rsplit(":", 1)[1])
 
     def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 15.0) -> tuple[int, str]:
         self.http.close()
@@ -79,8 +80,8 @@ def test_serves_plans_and_events_and_stops_cleanly(tmp_path: Path, servers: list
     server = Server(tmp_path / "db.sqlite3", env={"MODUR_TOKEN": TOKEN})
     servers.append(server)
     assert server.http.get("/health").json()["status"] == "ok"
-    assert server.http.post("/estop").status_code == 401  # the token guards the robot
-    r = server.http.post("/estop", headers={"Authorization": f"Bearer {TOKEN}"})
+    assert server.http.post("/estop", headers=JSON).status_code == 401  # the token guards the robot
+    r = server.http.post("/estop", headers={"Authorization": f"Bearer {TOKEN}", **JSON})
     assert r.status_code == 200 and r.json()["failed"] == {}
     r = _plan(server.http, max_expansions=30)
     assert r.status_code == 202
@@ -141,7 +142,7 @@ def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]
     first = Server(db, "--token-file", str(_token_file(tmp_path)))
     servers.append(first)
     http = first.http
-    auth = {"Authorization": f"Bearer {TOKEN}"}
+    auth = {"Authorization": f"Bearer {TOKEN}", **JSON}
     config = http.post("/configurations", json=paper_start()).json()["id"]
     two_steps = wait_final(
         http,
@@ -199,7 +200,7 @@ def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]
     assert max(abs(a - b) for a, b in zip(back, measured, strict=True)) < 12.0
     assert robot["configuration"] is not None
     # the long plan runs again and can still be cancelled; the queue moves on
-    http.post(long_plan + "/cancel")
+    http.post(long_plan + "/cancel", headers=JSON)
     assert wait_final(http, long_plan)["status"] == "cancelled"
     assert wait_final(http, queued)["status"] == "succeeded"
     assert wait_final(http, f"/plans/{keyed.json()['id']}")["status"] == "succeeded"
@@ -210,6 +211,7 @@ def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]
 def _token_file(tmp_path: Path) -> Path:
     path = tmp_path / "token"
     path.write_text(TOKEN + "\n")
+    path.chmod(0o600)
     return path
 
 
@@ -235,7 +237,7 @@ def test_serves_real_ports(tmp_path: Path, servers: list[Server]) -> None:
         assert robot["configuration"] is None and robot["topology_source"] == "unknown"
         for reading in robot["modules"].values():
             assert reading["ok"] and all(abs(a - 109.47) < 3.0 for a in reading["slg_deg"])
-        stop = server.http.post("/estop").json()
+        stop = server.http.post("/estop", headers=JSON).json()
         assert stop["stopped"] == ["h1", "h2"] and stop["failed"] == {}
         code, err = server.stop(signal.SIGTERM)
         assert code == 0, err

@@ -14,6 +14,7 @@ import argparse
 import os
 import signal
 import socket
+import stat
 import sys
 import threading
 import time
@@ -40,6 +41,13 @@ def register(sub: Any) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (%(default)s)")
     p.add_argument("--port", type=int, default=8000, help="TCP port, 0 for any (%(default)s)")
     p.add_argument("--token-file", type=Path, help=f"bearer token file (else ${TOKEN_ENV})")
+    p.add_argument(
+        "--allowed-host",
+        action="append",
+        default=[],
+        metavar="H",
+        help="a host name clients may use besides loopback and --host (repeatable)",
+    )
     p.add_argument("--workers", type=int, default=1, help="planning processes (%(default)s)")
     p.add_argument(
         "--time-limit", type=float, default=60.0, metavar="S", help="default planning limit"
@@ -56,8 +64,23 @@ def _token(args: argparse.Namespace) -> str | None:
             raise InputError(f"--token-file {args.token_file}: {exc.strerror}") from exc
         if not token:
             raise InputError(f"--token-file {args.token_file}: the file is empty")
+        _warn_if_readable(args.token_file)
         return token
     return os.environ.get(TOKEN_ENV) or None
+
+
+def _warn_if_readable(path: Path) -> None:
+    """A token file other users can read gives them the robot: say so at start."""
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        print(
+            f"modur serve: warning: --token-file {path} can be read by other users "
+            f"(mode {stat.S_IMODE(mode):03o}); make it private: chmod 600 {path}",
+            file=sys.stderr,
+        )
 
 
 def settings_from_args(args: argparse.Namespace) -> Any:
@@ -74,6 +97,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         workers=args.workers,
         default_time_limit_s=args.time_limit,
         max_time_limit_s=max(3600.0, args.time_limit),
+        allowed_hosts=tuple(args.allowed_host),
     ).check()
 
 

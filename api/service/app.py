@@ -21,6 +21,7 @@ from api.service.context import Service
 from api.service.domain import Domain, default_domain
 from api.service.events import EventHub
 from api.service.executions import ExecutionManager
+from api.service.guard import RequestGuard
 from api.service.idempotency import IdempotencyMiddleware
 from api.service.jobs import PlanningJobs
 from api.service.problems import Problem, ProblemItem, install_problem_handlers
@@ -79,8 +80,9 @@ def create_app(
     for module in (configurations, plans, executions, system):
         app.include_router(module.router)
     app.add_middleware(IdempotencyMiddleware, store=lambda: _store_of(app))
+    app.add_middleware(RequestGuard, allowed_hosts=settings.host_allowlist())
     app.add_middleware(_StartupMessages, state=app.state)
-    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
+    app.openapi = lambda: _openapi(app, with_token=settings.token is not None)  # type: ignore[method-assign]
     return app
 
 
@@ -186,14 +188,17 @@ _COMMON_ERRORS = {
     "500": "internal error (a bug: please report it)",
 }
 _POST_ERRORS = {
+    "403": "a browser request from another site (Origin) may not change anything",
     "409": "conflict: the Idempotency-Key's first request is still running, or the "
     "resource's state does not allow this",
     "413": "request body over 4 MiB",
+    "415": "the request's Content-Type is not application/json",
 }
 
 
-def _openapi(app: FastAPI) -> dict[str, Any]:
-    """FastAPI's schema with every error response as problem+json (RFC 9457)."""
+def _openapi(app: FastAPI, *, with_token: bool) -> dict[str, Any]:
+    """FastAPI's schema with every error response as problem+json (RFC 9457); the
+    bearer scheme is declared on the robot's routes exactly when a token is set."""
     if app.openapi_schema is not None:
         return app.openapi_schema
     schema = get_openapi(
@@ -212,12 +217,17 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
             if method == "post":
                 for code, description in _POST_ERRORS.items():
                     responses.setdefault(code, {"description": description})
-            if operation.get("security") or "401" in responses:
+            if not with_token:
+                operation.pop("security", None)
+                responses.pop("401", None)
+            elif operation.get("security"):
                 responses.setdefault("401", {"description": "bearer token missing or wrong"})
             for code, response in responses.items():
                 if code.isdigit() and int(code) >= 400:
                     response["content"] = _PROBLEM_CONTENT
     components["Problem"].pop("$defs", None)
+    if not with_token:
+        schema["components"].pop("securitySchemes", None)
     _add_configuration_schema(schema)
     app.openapi_schema = schema
     return schema

@@ -15,7 +15,7 @@ from typing import Any
 
 from api.service.domain import Domain
 from api.service.events import EventHub
-from api.service.problems import ApiProblem, ProblemItem, item
+from api.service.problems import ApiProblem, ProblemItem, item, not_found
 from api.service.robot import ModuleReading, RobotBackend
 from api.service.store import Store
 
@@ -125,7 +125,7 @@ class ExecutionManager:
         """
         plan_row = self._store.get_plan(plan_id)
         if plan_row is None:
-            raise ApiProblem("not_found", f"no plan {plan_id}", status=404)
+            raise not_found("plan", plan_id)
         if plan_row["status"] != "succeeded":
             raise ApiProblem(
                 "plan_not_succeeded", f"plan {plan_id} is {plan_row['status']}, not succeeded"
@@ -261,7 +261,7 @@ class ExecutionManager:
         """
         row = self._store.get_execution(execution_id)
         if row is None:
-            raise ApiProblem("not_found", f"no execution {execution_id}", status=404)
+            raise not_found("execution", execution_id)
         if row["status"] not in ("queued", "running"):
             return str(row["status"])
         self._store.request_abort(execution_id)

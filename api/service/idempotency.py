@@ -1,5 +1,5 @@
-"""``Idempotency-Key`` on POST requests, as an ASGI middleware over the store; it also
-refuses request bodies over :data:`MAX_BODY_BYTES`.
+"""``Idempotency-Key`` on POST requests, as an ASGI middleware over the store (inside
+:class:`api.service.guard.RequestGuard`, which has already bounded the body).
 
 The first request with a key claims it; its response, when 2xx, is stored with the
 request's fingerprint (method, path, query, body, credentials) before it is sent,
@@ -14,32 +14,23 @@ from __future__ import annotations
 
 import asyncio
 import hashlib
-import json
 from collections.abc import Callable
 from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.service.problems import PROBLEM_TYPE_BASE, SERVICE_CODES
+from api.service.problems import problem_bytes
 from api.service.store import Store
 
-__all__ = ["MAX_BODY_BYTES", "NEVER_REPLAYED", "IdempotencyMiddleware"]
+__all__ = ["NEVER_REPLAYED", "IdempotencyMiddleware"]
 
-MAX_BODY_BYTES = 4 * 1024 * 1024
 # An emergency stop always runs: a retried stop must stop whatever moves now.
 NEVER_REPLAYED = frozenset({"/estop"})
 _KEPT_HEADERS = ("content-type", "location")
 
 
 def _problem(status: int, code: str, detail: str) -> tuple[int, bytes]:
-    body = {
-        "type": PROBLEM_TYPE_BASE + code,
-        "title": SERVICE_CODES[code][1],
-        "status": status,
-        "detail": detail,
-        "code": code,
-    }
-    return status, json.dumps(body).encode()
+    return status, problem_bytes(status, code, detail)
 
 
 class IdempotencyMiddleware:
@@ -54,10 +45,6 @@ class IdempotencyMiddleware:
             await self.app(scope, receive, send)
             return
         headers = {k.decode("latin-1"): v.decode("latin-1") for k, v in scope["headers"]}
-        length = headers.get("content-length", "0")
-        if not length.isdigit() or int(length) > MAX_BODY_BYTES:
-            await _send(send, *_problem(413, "payload_too_large", "request body over 4 MiB"))
-            return
         key = headers.get("idempotency-key")
         store = self._store()
         if key is None or store is None or scope["path"] in NEVER_REPLAYED:
@@ -67,9 +54,6 @@ class IdempotencyMiddleware:
             await _send(send, *_problem(400, "malformed_request", "bad Idempotency-Key header"))
             return
         body = await _read_body(receive)
-        if body is None:
-            await _send(send, *_problem(413, "payload_too_large", "request body over 4 MiB"))
-            return
         fingerprint = _fingerprint(scope, headers, body)
         record = await asyncio.to_thread(store.idempotency_begin, key, fingerprint)
         if record is not None:
@@ -138,18 +122,13 @@ def _fingerprint(scope: Scope, headers: dict[str, str], body: bytes) -> str:
     return h.hexdigest()
 
 
-async def _read_body(receive: Receive) -> bytes | None:
+async def _read_body(receive: Receive) -> bytes:
     parts: list[bytes] = []
-    size = 0
     while True:
         message = await receive()
         if message["type"] == "http.disconnect":
             break
-        chunk = message.get("body", b"")
-        size += len(chunk)
-        if size > MAX_BODY_BYTES:
-            return None
-        parts.append(chunk)
+        parts.append(message.get("body", b""))
         if not message.get("more_body", False):
             break
     return b"".join(parts)

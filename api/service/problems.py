@@ -23,24 +23,33 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from topology import errors as errs
 
 __all__ = [
+    "MAX_ECHO_CHARS",
     "PROBLEM_TYPE_BASE",
     "SERVICE_CODES",
     "ApiProblem",
     "Problem",
     "ProblemItem",
+    "clip",
     "install_problem_handlers",
     "item",
+    "not_found",
+    "problem_bytes",
     "problem_from_error",
     "problem_response",
+    "summary",
 ]
 
 PROBLEM_TYPE_BASE = "https://modur.dev/problems/"
 MEDIA_TYPE = "application/problem+json"
+#: Longest text an error body carries in one field: a value from the request is cut here.
+MAX_ECHO_CHARS = 300
 _log = logging.getLogger("modur.service")
 
 # Service-level codes, beside the project's error codes (docs/api.md lists them all).
 SERVICE_CODES: dict[str, tuple[int, str]] = {
     "malformed_request": (400, "Malformed request"),
+    "host_not_allowed": (400, "The Host header names another service"),
+    "forbidden_origin": (403, "A request from another site may not change anything"),
     "unauthorized": (401, "Missing or wrong bearer token"),
     "not_found": (404, "Not found"),
     "method_not_allowed": (405, "Method not allowed"),
@@ -96,11 +105,19 @@ class Problem(BaseModel):
     errors: list[ProblemItem] | None = None
 
 
+def clip(text: str, limit: int = MAX_ECHO_CHARS) -> str:
+    """``text`` as an error body may carry it: at most ``limit`` characters (a longer
+    one is cut and says how long it was), and encodable (a lone surrogate becomes ?)."""
+    if len(text) > limit:
+        text = f"{text[:limit]}... ({len(text)} characters)"
+    return text.encode("utf-8", "replace").decode("utf-8")
+
+
 def item(location: Sequence[str | int], detail: str, code: str | None = None) -> ProblemItem:
     """A problem item at ``location`` (keys and indices from the request body's root)."""
     pointer = "#" + "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in location)
     path = "$" + "".join(f"[{p}]" if isinstance(p, int) else _path_key(p) for p in location)
-    return ProblemItem(pointer=pointer, path=path, detail=detail, code=code)
+    return ProblemItem(pointer=clip(pointer), path=clip(path), detail=clip(detail), code=code)
 
 
 def _path_key(key: str) -> str:
@@ -130,6 +147,13 @@ class ApiProblem(Exception):
         self.headers = headers or {}
 
 
+def not_found(what: str, ident: str) -> ApiProblem:
+    """``404 not_found`` for ``what`` (``"plan"``) ``ident``; an id no resource could
+    have (over 64 characters) is not repeated: ``instance`` already carries it."""
+    shown = ident if len(ident) <= 64 else f"with that id ({len(ident)} characters)"
+    return ApiProblem("not_found", f"no {what} {shown}", status=404)
+
+
 def problem_response(
     status: int,
     code: str,
@@ -145,12 +169,32 @@ def problem_response(
         type=PROBLEM_TYPE_BASE + code,
         title=title,
         status=status,
-        detail=detail,
+        detail=clip(detail, 2 * MAX_ECHO_CHARS),
         code=code,
-        instance=instance,
+        instance=None if instance is None else clip(instance),
         errors=errors,
     ).model_dump(exclude_none=True)
     return JSONResponse(body, status_code=status, media_type=MEDIA_TYPE, headers=headers)
+
+
+def problem_bytes(status: int, code: str, detail: str) -> bytes:
+    """A service problem as JSON bytes, for the layers below the routes."""
+    body = {
+        "type": PROBLEM_TYPE_BASE + code,
+        "title": SERVICE_CODES[code][1],
+        "status": status,
+        "detail": clip(detail, 2 * MAX_ECHO_CHARS),
+        "code": code,
+    }
+    return json.dumps(body, separators=(",", ":")).encode()
+
+
+def summary(items: Sequence[ProblemItem], what: str) -> str:
+    """A problem's ``detail`` over ``items``: where they are, not what they say again
+    (each item's own ``detail`` says that)."""
+    places = ", ".join(i.path for i in items[:5]) + (", ..." if len(items) > 5 else "")
+    count = f"{len(items)} problem" + ("s" if len(items) != 1 else "")
+    return f"{what}: {count} at {places}" if items else what
 
 
 def status_of(error: errs.ModurError) -> int:
@@ -171,7 +215,7 @@ def problem_from_error(error: errs.ModurError, *, root: Sequence[str | int] = ()
         type=PROBLEM_TYPE_BASE + error.code,
         title=type(error).__name__,
         status=status_of(error),
-        detail=str(error),
+        detail=clip(str(error), 2 * MAX_ECHO_CHARS),
         code=error.code,
         errors=[problem_item(p, root) for p in problems] or None,
     )
@@ -233,12 +277,11 @@ def install_problem_handlers(app: FastAPI) -> None:
                 errors=items,
                 instance=request.url.path,
             )
-        where = "; ".join(f"{i.path}: {i.detail}" for i in items[:5])
         return problem_response(
             422,
             "validation_error",
             SERVICE_CODES["validation_error"][1],
-            f"the request does not match its schema ({where})",
+            summary(items, "the request does not match its schema"),
             errors=items,
             instance=request.url.path,
         )

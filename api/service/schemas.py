@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, field_validator
 
 from api.service.problems import Problem, ProblemItem
 from planner.paths import PLANNERS
@@ -36,6 +36,8 @@ def _configuration_or_id(value: Any) -> Any:
     # One clear error instead of one per member of the union.
     if not isinstance(value, dict | str):
         raise ValueError("must be a configuration document (an object) or a configuration id")
+    if isinstance(value, str) and not 1 <= len(value) <= 64:
+        raise ValueError("a configuration id has 1 to 64 characters")
     return value
 
 
@@ -53,15 +55,15 @@ class PlanRequest(_Request):
     goal: ConfigurationRef = Field(description="a configuration document or its id")
     planner: Literal["astar", "bfs"] = Field("astar", description="the search")
     ompl_planner: str = Field("RRTConnect", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_]+$")
-    time_limit_s: float | None = Field(
+    time_limit_s: Annotated[float, Strict()] | None = Field(
         None, gt=0, description="planning time limit (default: the service's)"
     )
-    max_expansions: int | None = Field(None, ge=1, le=10_000_000)
-    seed: int = Field(0, ge=0, le=2**32 - 1)
+    max_expansions: Annotated[int, Strict()] | None = Field(None, ge=1, le=10_000_000)
+    seed: Annotated[int, Strict()] = Field(0, ge=0, le=2**32 - 1)
     match: Literal["renaming", "exact"] = Field(
         "renaming", description="goal matched up to renaming modules, or by exact ids"
     )
-    goal_joint_states: list[str] | None = Field(
+    goal_joint_states: list[Annotated[str, Field(min_length=1, max_length=64)]] | None = Field(
         None,
         max_length=1000,
         description="goal module ids whose joint states the plan must reach; "
@@ -72,7 +74,7 @@ class PlanRequest(_Request):
     @classmethod
     def _known_planner(cls, value: str) -> str:
         if value not in PLANNERS:
-            raise ValueError(f"{value!r} is not one of {', '.join(PLANNERS)}")
+            raise ValueError(f"not one of {', '.join(PLANNERS)}")
         return value
 
 

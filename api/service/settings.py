@@ -8,9 +8,11 @@ loopback interface without a token.
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import math
 import re
+import socket
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -20,6 +22,7 @@ __all__ = [
     "DEFAULT_DB_PATH",
     "DEFAULT_HOST",
     "DEFAULT_PORT",
+    "LOOPBACK_NAMES",
     "ServiceSettings",
     "is_loopback",
     "parse_module_list",
@@ -28,7 +31,10 @@ __all__ = [
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
 DEFAULT_DB_PATH = Path("modur.sqlite3")
+#: Host names every service answers to (the loopback interface's).
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
 _MODULE_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+_HOST_NAME = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.:-]{1,253})$")
 
 
 def is_loopback(host: str) -> bool:
@@ -76,6 +82,8 @@ class ServiceSettings:
             marked failed.
         start_tolerance_deg: how far a measured SLG angle may be from the plan's start
             state before an execution is refused.
+        allowed_hosts: host names the ``Host`` header may name besides the loopback
+            names and ``host`` (``--allowed-host``); see :meth:`host_allowlist`.
     """
 
     db_path: Path = DEFAULT_DB_PATH
@@ -89,6 +97,16 @@ class ServiceSettings:
     max_time_limit_s: float = 3600.0
     max_attempts: int = 2
     start_tolerance_deg: float = 3.0
+    allowed_hosts: tuple[str, ...] = ()
+
+    def host_allowlist(self) -> tuple[str, ...]:
+        """Every name a request's ``Host`` may give: the loopback names, the listening
+        address (for a wildcard address, this machine's name and addresses), and
+        :attr:`allowed_hosts`."""
+        names = [*LOOPBACK_NAMES, self.host.strip("[]"), *self.allowed_hosts]
+        if self.host in ("0.0.0.0", "::", "[::]", ""):
+            names += _this_machine()
+        return tuple(dict.fromkeys(n.strip("[]").lower() for n in names if n))
 
     def check(self) -> ServiceSettings:
         """Return ``self`` when the settings are usable.
@@ -116,6 +134,9 @@ class ServiceSettings:
                 raise InputError(f"{name} {value}: must be a positive number")
         if self.default_time_limit_s > self.max_time_limit_s:
             raise InputError("default_time_limit_s is larger than max_time_limit_s")
+        for name in self.allowed_hosts:
+            if not _HOST_NAME.match(name):
+                raise InputError(f"--allowed-host {name!r}: not a host name or address")
         both = sorted(set(self.sim_modules) & set(self.hardware))
         if both:
             raise InputError(f"modules named both simulated and hardware: {', '.join(both)}")
@@ -124,3 +145,12 @@ class ServiceSettings:
     def with_(self, **changes: object) -> ServiceSettings:
         """A copy with ``changes`` applied (and checked)."""
         return replace(self, **changes).check()  # type: ignore[arg-type]
+
+
+def _this_machine() -> list[str]:
+    """This machine's host name and the addresses it resolves to (for ``0.0.0.0``)."""
+    name = socket.gethostname()
+    out = [name, socket.getfqdn()]
+    with contextlib.suppress(OSError):
+        out += [str(info[4][0]) for info in socket.getaddrinfo(name, None)]
+    return out

@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter, Body, Response, status
 
 from api.service.context import ServiceDep
-from api.service.problems import ApiProblem
+from api.service.problems import ApiProblem, not_found, summary
 from api.service.schemas import ConfigurationPublic, ValidationPublic
 
 __all__ = ["router"]
@@ -30,8 +30,7 @@ def create_configuration(
     if not check.valid or check.configuration is None:
         raise ApiProblem(
             "validation_error",
-            "invalid configuration: "
-            + "; ".join(f"{e.path}: {e.detail}" for e in check.errors[:5]),
+            summary(check.errors, "invalid configuration"),
             errors=check.errors,
         )
     config_id = service.store.add_configuration(check.configuration, check.key)
@@ -53,5 +52,5 @@ def get_configuration(config_id: str, service: ServiceDep) -> ConfigurationPubli
     """A stored configuration."""
     row = service.store.get_configuration(config_id)
     if row is None:
-        raise ApiProblem("not_found", f"no configuration {config_id}", status=404)
+        raise not_found("configuration", config_id)
     return ConfigurationPublic(**row)

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Query, Response, status
+from fastapi import APIRouter, Header, Response, status
 from fastapi.responses import JSONResponse, StreamingResponse
 
 from api.service.context import Authorized, Service, ServiceDep
 from api.service.events import final_status, sse_stream
-from api.service.problems import ApiProblem
-from api.service.routes.plans import _SSE_HEADERS, SSE_RESPONSE, _event_id
+from api.service.problems import ApiProblem, not_found
+from api.service.routes.plans import _SSE_HEADERS, SSE_RESPONSE, AfterQuery, _event_id
 from api.service.schemas import ExecutionPublic, ExecutionRequest, StopPublic
 from api.service.store import EXECUTION_TERMINAL
 
@@ -29,7 +29,7 @@ _UNAVAILABLE: dict[int | str, dict[str, Any]] = {
 def _row(service: Service, execution_id: str) -> dict[str, Any]:
     row = service.store.get_execution(execution_id)
     if row is None:
-        raise ApiProblem("not_found", f"no execution {execution_id}", status=404)
+        raise not_found("execution", execution_id)
     return row
 
 
@@ -88,7 +88,7 @@ def execution_events(
     execution_id: str,
     service: ServiceDep,
     last_event_id: Annotated[str | None, Header()] = None,
-    after: Annotated[int | None, Query(ge=0, description="resume after this event id")] = None,
+    after: AfterQuery = None,
 ) -> StreamingResponse:
     """The execution's events as SSE (``status``, ``step``); ends after a final status."""
     _row(service, execution_id)

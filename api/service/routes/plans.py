@@ -10,7 +10,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, StreamingResponse
 
 from api.service.context import Service, ServiceDep
 from api.service.events import final_status, sse_stream
-from api.service.problems import ApiProblem, ProblemItem, item
+from api.service.problems import ApiProblem, ProblemItem, item, not_found, summary
 from api.service.schemas import CancelPublic, PlanPublic, PlanRequest
 from api.service.store import PLAN_TERMINAL
 
@@ -62,7 +62,7 @@ def _public(row: dict[str, Any]) -> PlanPublic:
 def _plan_row(service: Service, plan_id: str) -> dict[str, Any]:
     row = service.store.get_plan(plan_id)
     if row is None:
-        raise ApiProblem("not_found", f"no plan {plan_id}", status=404)
+        raise not_found("plan", plan_id)
     return row
 
 
@@ -81,10 +81,12 @@ def create_plan(request: PlanRequest, service: ServiceDep, response: Response) -
                 f"{service.settings.max_time_limit_s:g} s",
             )
         )
+    if goal is not None and request.goal_joint_states is not None:
+        errors += _goal_joint_state_problems(request.goal_joint_states, goal)
     if errors or start is None or goal is None:
         raise ApiProblem(
             "validation_error",
-            "; ".join(f"{e.path}: {e.detail}" for e in errors[:5]),
+            summary(errors, "the plan request cannot be planned"),
             errors=errors,
         )
     options = request.model_dump(exclude={"start", "goal"})
@@ -93,6 +95,16 @@ def create_plan(request: PlanRequest, service: ServiceDep, response: Response) -
     service.jobs.wake()
     response.headers["Location"] = f"/plans/{plan_id}"
     return _public(_plan_row(service, plan_id))
+
+
+def _goal_joint_state_problems(wanted: list[str], goal: dict[str, Any]) -> list[ProblemItem]:
+    """Every id of ``goal_joint_states`` that is not a goal module (``"*"``: all)."""
+    have = {m["id"] for m in goal.get("modules", [])}
+    return [
+        item(["goal_joint_states", i], f"the goal has no module {module_id!r}")
+        for i, module_id in enumerate(wanted)
+        if module_id != "*" and module_id not in have
+    ]
 
 
 @router.get("/plans/{plan_id}", response_model=PlanPublic)
@@ -104,7 +116,7 @@ async def get_plan(plan_id: str, service: ServiceDep) -> Response:
     if body is None:
         view = service.store.plan_view_json(plan_id)
         if view is None:
-            raise ApiProblem("not_found", f"no plan {plan_id}", status=404)
+            raise not_found("plan", plan_id)
         status_now, body = view
         if status_now in PLAN_TERMINAL:
             service.finished_plans.put(plan_id, body)
@@ -135,7 +147,7 @@ def plan_events(
     plan_id: str,
     service: ServiceDep,
     last_event_id: Annotated[str | None, Header()] = None,
-    after: Annotated[int | None, Query(ge=0, description="resume after this event id")] = None,
+    after: AfterQuery = None,
 ) -> StreamingResponse:
     """The job's events as SSE (``status``, ``progress``); ends after a final status."""
     _plan_row(service, plan_id)
@@ -150,13 +162,24 @@ def plan_events(
     return StreamingResponse(stream, media_type="text/event-stream", headers=_SSE_HEADERS)
 
 
+#: The largest event id (SQLite's integer): a ``Last-Event-ID`` or ``after`` beyond it.
+MAX_EVENT_ID = 2**63 - 1
+AfterQuery = Annotated[
+    int | None, Query(ge=0, le=MAX_EVENT_ID, description="resume after this event id")
+]
+
+
 def _event_id(value: str | None) -> int:
     if value is None:
         return 0
-    try:
-        return max(0, int(value))
-    except ValueError as exc:
-        raise ApiProblem("malformed_request", f"Last-Event-ID {value!r} is not a number") from exc
+    text = value.strip()
+    if not text.isascii() or not text.isdigit():
+        shown = text if len(text) <= 40 else text[:40] + "..."
+        raise ApiProblem("malformed_request", f"Last-Event-ID {shown!r} is not an event id")
+    number = int(text) if len(text) <= 20 else MAX_EVENT_ID + 1
+    if number > MAX_EVENT_ID:
+        raise ApiProblem("malformed_request", f"Last-Event-ID is over {MAX_EVENT_ID}")
+    return number
 
 
 _SSE_HEADERS = {"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
@@ -166,7 +189,7 @@ def _succeeded(service: Service, plan_id: str) -> tuple[dict[str, Any], dict[str
     """The plan document of a succeeded plan, and its request's options."""
     row = service.store.get_plan(plan_id, with_request=True)
     if row is None:
-        raise ApiProblem("not_found", f"no plan {plan_id}", status=404)
+        raise not_found("plan", plan_id)
     if row["status"] in ("queued", "running"):
         raise ApiProblem("plan_not_ready", f"plan {plan_id} is still {row['status']}")
     if row["status"] != "succeeded":
