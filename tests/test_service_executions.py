@@ -179,7 +179,7 @@ def test_robot_routes_need_the_token(client: TestClient) -> None:
     plan_id = _plan(client, paper_start(), moved_goal(3.0))
     for headers in ({}, {"Authorization": "Bearer wrong-token"}, {"Authorization": "Basic eA=="}):
         for path, body in (("/executions", {"plan_id": plan_id}), ("/estop", None)):
-            r = client.post(path, json=body, headers=headers)
+            r = client.post(path, json=body, headers={**headers, **JSON})
             assert r.status_code == 401, (path, headers)
             assert r.json()["code"] == "unauthorized"
             assert r.headers["www-authenticate"].startswith("Bearer")
