@@ -38,6 +38,7 @@ from pydantic import (
     ConfigDict,
     Discriminator,
     Field,
+    Strict,
     Tag,
     ValidationError,
     field_serializer,
@@ -75,7 +76,9 @@ Identifier = Annotated[
         description="Letters, digits and _ . : - (at most 64).",
     ),
 ]
-Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+#: A number of the file: a JSON number, never ``true``/``false`` or a string of digits.
+Number = Annotated[float, Strict()]
+Vector3 = Annotated[list[Number], Field(min_length=3, max_length=3)]
 ConnectorName = Literal["A", "B", "C", "D"]
 
 
@@ -92,7 +95,7 @@ class ModuleSpec(_Spec):
         description="Hardware address the bridge resolves (a serial port or a bus id); "
         "opaque to the planner.",
     )
-    slg_deg: Annotated[list[float], Field(min_length=6, max_length=6)] = Field(
+    slg_deg: Annotated[list[Number], Field(min_length=6, max_length=6)] = Field(
         description="The six SLG arc angles in degrees, in the order AB, AC, AD, BC, BD, CD "
         "(physical connectors, independent of which connector is the input)."
     )
@@ -148,8 +151,8 @@ class ConnectionSpec(_Spec):
 
     a: EndpointSpec
     b: EndpointSpec
-    deflection_deg: float
-    locked: bool = True
+    deflection_deg: Number
+    locked: Annotated[bool, Strict()] = True
 
     @field_serializer("deflection_deg")
     def _whole_degrees(self, value: float) -> float | int:
@@ -191,7 +194,7 @@ def document_from_data(data: object) -> ConfigurationDocument:
     fmt, version = data.get("format"), data.get("version")
     if fmt is not None and fmt != FORMAT_NAME:
         raise ConfigurationFormatError(f"$.format: expected {FORMAT_NAME!r}, got {fmt!r}")
-    if version is not None and version != FORMAT_VERSION:
+    if version is not None and (isinstance(version, bool) or version != FORMAT_VERSION):
         raise ConfigurationFormatError(
             f"$.version: unsupported configuration version {version!r} "
             f"(this program reads version {FORMAT_VERSION})"
