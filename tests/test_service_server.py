@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -277,3 +279,56 @@ def test_serve_flags_are_checked(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert "--sim: item 2" in capsys.readouterr().err
     assert modur_main(["serve", "--token-file", str(tmp_path / "none")]) == 2
     assert "--token-file" in capsys.readouterr().err
+
+
+def _rss_kib(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise AssertionError("no VmRSS")
+
+
+def _send_chunked(port: int, total_bytes: int) -> tuple[bytes, int, float]:
+    """POST /plans with a chunked body of ``total_bytes``, reading the answer as soon as
+    it comes: (the answer, bytes sent by then, seconds from passing 4 MiB to it)."""
+    sock = socket.create_connection(("127.0.0.1", port), timeout=30)
+    head = (
+        "POST /plans HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+        "Transfer-Encoding: chunked\r\n\r\n"
+    )
+    sock.sendall(head.encode())
+    chunk = b"x" * 65536
+    frame = f"{len(chunk):x}\r\n".encode() + chunk + b"\r\n"
+    sent, passed_at, answer = 0, 0.0, b""
+    try:
+        while sent < total_bytes:
+            readable, _, _ = select.select([sock], [], [], 0)
+            if readable:
+                break
+            sock.sendall(frame)
+            sent += len(chunk)
+            if not passed_at and sent > 4 * 1024 * 1024:
+                passed_at = time.monotonic()
+        sock.settimeout(30)
+        answer = sock.recv(65536)
+    except (BrokenPipeError, ConnectionResetError):
+        answer = answer or sock.recv(65536)
+    finally:
+        sock.close()
+    return answer, sent, time.monotonic() - passed_at
+
+
+def test_an_oversize_chunked_body_is_refused_as_it_arrives(
+    tmp_path: Path, servers: list[Server]
+) -> None:
+    server = Server(tmp_path / "db.sqlite3")
+    servers.append(server)
+    before = _rss_kib(server.proc.pid)
+    answer, sent, seconds = _send_chunked(server.port, 200 * 1024 * 1024)
+    assert answer.startswith(b"HTTP/1.1 413"), answer[:200]
+    assert b'"code":"payload_too_large"' in answer
+    assert sent < 64 * 1024 * 1024  # refused long before the client was done
+    # within 1 s on an idle machine; the margin is for a loaded one
+    assert seconds < 10.0, seconds
+    assert _rss_kib(server.proc.pid) - before < 10 * 1024  # the body was never held
+    assert server.http.get("/health").status_code == 200  # and the service goes on
