@@ -1,4 +1,4 @@
-"""Test doubles for the service: a real but trivial planning function and a preview.
+"""Test doubles for the service: a real but trivial planning function.
 
 The trivial planner makes global rotations from the start's joint states to the goal's
 (same modules, same connections), one per 10 deg of the largest SLG change;
@@ -17,8 +17,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from api.service import core_adapters
-from api.service.domain import Domain
+from api.service import core
+from api.service.domain import Planner
 from topology.errors import InvalidProblem, NoPlanFound, PlanningCancelled
 from topology.plan import PlanDocument
 
@@ -59,7 +59,7 @@ def trivial_plan(
         os._exit(3)
     if options["seed"] == SEED_BUG:
         raise RuntimeError("a bug in the planner")
-    a, b = core_adapters.slg_of(start), core_adapters.slg_of(goal)
+    a, b = core.slg_of(start), core.slg_of(goal)
     if set(a) != set(b):
         raise InvalidProblem(
             "start and goal have different modules", [f"{sorted(a)} vs {sorted(b)}"]
@@ -91,19 +91,5 @@ def _between(a: list[float], b: list[float], f: float) -> list[float]:
     return [x + f * (y - x) for x, y in zip(a, b, strict=True)]
 
 
-def simple_preview(plan: dict[str, Any], options: dict[str, Any]) -> str:
-    return f"<!doctype html><title>plan</title><p>{len(plan['steps'])} steps</p>"
-
-
-def doubles_domain() -> Domain:
-    return Domain(
-        check_configuration=core_adapters.check_configuration,
-        plan=trivial_plan,
-        replay=core_adapters.replay_report,
-        preview=simple_preview,
-        apply_changes=core_adapters.apply_changes,
-        slg_of=core_adapters.slg_of,
-        with_slg=core_adapters.with_slg,
-        topology_differences=core_adapters.topology_differences,
-        example_start=paper_start,
-    )
+#: The service's planner in the tests: real worker processes, a trivial search.
+TRIVIAL_PLANNER = Planner(plan=trivial_plan)

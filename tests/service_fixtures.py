@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 
 from api.service import ServiceSettings, create_app
 from kinematics.module import pose_to_slg, slg_to_pose
-from tests.service_doubles import doubles_domain, paper_start
+from tests.service_doubles import TRIVIAL_PLANNER, paper_start
 
 TERMINAL = {"succeeded", "failed", "cancelled", "aborted", "interrupted"}
 #: Every POST says it is JSON, also one without a body (``/estop``, ``/cancel``).
@@ -25,7 +25,7 @@ BASE_URL = "http://127.0.0.1"
 
 @contextmanager
 def service_client(db_path: Path, **settings: Any) -> Iterator[TestClient]:
-    app = create_app(ServiceSettings(db_path=db_path, **settings), domain=doubles_domain())
+    app = create_app(ServiceSettings(db_path=db_path, **settings), planner=TRIVIAL_PLANNER)
     with TestClient(app, base_url=BASE_URL, raise_server_exceptions=False) as client:
         yield client
 

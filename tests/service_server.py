@@ -8,7 +8,7 @@ import sys
 
 from api.cli import cmd_serve
 from api.service import create_app
-from tests.service_doubles import doubles_domain
+from tests.service_doubles import TRIVIAL_PLANNER
 
 
 def main() -> int:
@@ -18,7 +18,7 @@ def main() -> int:
     args = parser.parse_args(["serve", *sys.argv[1:]])
     settings = cmd_serve.settings_from_args(args)
     return cmd_serve.serve(
-        create_app(settings, domain=doubles_domain()), settings, log_level=args.log_level
+        create_app(settings, planner=TRIVIAL_PLANNER), settings, log_level=args.log_level
     )
 
 

@@ -25,7 +25,7 @@ from schemathesis.specs.openapi.checks import (
 )
 
 from api.service import ServiceSettings, create_app
-from tests.service_doubles import doubles_domain
+from tests.service_doubles import TRIVIAL_PLANNER
 
 MAX_EXAMPLES = 12
 CHECKS = [
@@ -39,7 +39,7 @@ CHECKS = [
 @pytest.fixture(scope="module")
 def api_schema(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     db: Path = tmp_path_factory.mktemp("fuzz") / "db.sqlite3"
-    app = create_app(ServiceSettings(db_path=db, token="fuzz-token-123"), domain=doubles_domain())
+    app = create_app(ServiceSettings(db_path=db, token="fuzz-token-123"), planner=TRIVIAL_PLANNER)
     yield schemathesis.openapi.from_asgi("/openapi.json", app)
     shutdown_lifespans()
 

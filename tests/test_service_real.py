@@ -17,7 +17,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from api.service import ServiceSettings, create_app
-from api.service.core_adapters import EXAMPLES, topology_differences
+from api.service.core import EXAMPLES, topology_differences
 from tests.service_fixtures import BASE_URL, wait_final
 
 ROOT = Path(__file__).resolve().parent.parent

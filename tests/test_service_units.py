@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from api.service import core_adapters
+from api.service import core
 from api.service.problems import item
 from api.service.settings import ServiceSettings, is_loopback, parse_module_list
 from tests.service_doubles import golden_plan, paper_start
@@ -57,7 +57,7 @@ def test_problem_item_locations() -> None:
 
 def test_json_paths_parse_back() -> None:
     for loc in (["connections", 3, "b"], [], ["modules", 0, "slg_deg", 5]):
-        assert core_adapters.parse_json_path(item(loc, "").path) == loc
+        assert core.parse_json_path(item(loc, "").path) == loc
 
 
 def test_configuration_check_lists_every_problem_with_its_place() -> None:
@@ -69,7 +69,7 @@ def test_configuration_check_lists_every_problem_with_its_place() -> None:
             "deflection_deg": 45,
         }
     )
-    check = core_adapters.check_configuration(doc)
+    check = core.check_configuration(doc)
     assert not check.valid
     by_code = {e.code: e for e in check.errors}
     assert by_code["unknown_module"].pointer == "#/connections/4/b"
@@ -81,18 +81,18 @@ def test_configuration_format_errors_have_places() -> None:
     doc = paper_start()
     doc["modules"][1]["slg_deg"] = [90.0] * 5
     doc["connections"][0]["b"]["connector"] = "E"
-    check = core_adapters.check_configuration(doc)
+    check = core.check_configuration(doc)
     assert not check.valid and check.configuration is None
     pointers = {e.pointer for e in check.errors}
     assert "#/modules/1/slg_deg" in pointers
     assert "#/connections/0/b/connector" in pointers
-    bad_version = core_adapters.check_configuration({**paper_start(), "version": 9})
+    bad_version = core.check_configuration({**paper_start(), "version": 9})
     assert bad_version.errors[0].pointer == "#/version"
-    assert core_adapters.check_configuration([1, 2]).errors[0].pointer == "#"
+    assert core.check_configuration([1, 2]).errors[0].pointer == "#"
 
 
 def test_valid_configuration_has_a_key() -> None:
-    check = core_adapters.check_configuration(paper_start())
+    check = core.check_configuration(paper_start())
     assert check.valid and check.key is not None and check.key.startswith("t1-")
 
 
@@ -103,14 +103,14 @@ def test_journal_changes_follow_the_golden_transition() -> None:
         {"event": "connected", **step["connect"]},
         {"event": "released", **step["release"]},
     ]
-    after = core_adapters.apply_changes(plan["start"], entries)
-    assert core_adapters.topology_differences(after, plan["goal"]) == []
-    assert core_adapters.topology_differences(plan["start"], plan["goal"]) != []
+    after = core.apply_changes(plan["start"], entries)
+    assert core.topology_differences(after, plan["goal"]) == []
+    assert core.topology_differences(plan["start"], plan["goal"]) != []
 
 
 def test_topology_differences_name_the_connection() -> None:
     start = paper_start()
     moved = paper_start()
     moved["connections"][2]["deflection_deg"] = 90
-    [diff] = core_adapters.topology_differences(start, moved)
+    [diff] = core.topology_differences(start, moved)
     assert "M_P.A - M_R.A" in diff.detail and diff.pointer == "#/start/connections/2/deflection_deg"

@@ -10,15 +10,16 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from api.service import core
 from api.service.context import Service
-from api.service.domain import Domain, default_domain
+from api.service.domain import PROJECT_PLANNER, Planner, RobotFactory
 from api.service.events import EventHub
 from api.service.executions import ExecutionManager
 from api.service.guard import RequestGuard
@@ -32,22 +33,22 @@ from api.service.store import Store
 from topology.document import configuration_json_schema
 from topology.errors import ModurError
 
-__all__ = ["RobotFactory", "create_app"]
+__all__ = ["create_app"]
 
 _log = logging.getLogger("modur.service")
-RobotFactory = Callable[[ServiceSettings, Store, Domain], RobotBackend]
 
 
 def create_app(
     settings: ServiceSettings,
     *,
-    domain: Domain | None = None,
-    robot_factory: RobotFactory | None = None,
+    planner: Planner = PROJECT_PLANNER,
+    robot: RobotFactory | None = None,
 ) -> FastAPI:
     """The service for ``settings`` (checked here: beyond loopback needs a token).
 
-    ``domain`` and ``robot_factory`` default to the project's planner, simulator and
-    hardware bridge (simulated modules unless hardware ports are named).
+    ``planner`` is what the planning workers run (the project's planner by default);
+    ``robot`` builds the robot at start-up (by default the hardware bridge's: simulated
+    modules unless hardware ports are named).
 
     Raises:
         InputError: unusable settings.
@@ -57,7 +58,7 @@ def create_app(
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         try:
-            service = _start(settings, domain or default_domain(), robot_factory)
+            service = _start(settings, planner, robot)
         except (ModurError, OSError) as exc:
             app.state.startup_error = exc  # reported in one line, not as a traceback
             raise
@@ -114,19 +115,17 @@ def _store_of(app: FastAPI) -> Store | None:
     return None if service is None else service.store
 
 
-def _start(
-    settings: ServiceSettings, domain: Domain, robot_factory: RobotFactory | None
-) -> Service:
+def _start(settings: ServiceSettings, planner: Planner, robot: RobotFactory | None) -> Service:
     store = Store(settings.db_path)
     try:
-        return _start_on(store, settings, domain, robot_factory)
+        return _start_on(store, settings, planner, robot)
     except BaseException:
         store.close()
         raise
 
 
 def _start_on(
-    store: Store, settings: ServiceSettings, domain: Domain, robot_factory: RobotFactory | None
+    store: Store, settings: ServiceSettings, planner: Planner, robot_factory: RobotFactory | None
 ) -> Service:
     hub = EventHub()
     store.idempotency_clear_pending()
@@ -137,21 +136,25 @@ def _start_on(
         from api.service.bridge_robot import robot_from_settings
 
         robot_factory = robot_from_settings
-    robot = robot_factory(settings, store, domain)
+    robot = robot_factory(settings, store)
     try:
-        return _start_parts(store, hub, settings, domain, robot)
+        return _start_parts(store, hub, settings, planner, robot)
     except BaseException:
         robot.close()
         raise
 
 
 def _start_parts(
-    store: Store, hub: EventHub, settings: ServiceSettings, domain: Domain, robot: RobotBackend
+    store: Store, hub: EventHub, settings: ServiceSettings, planner: Planner, robot: RobotBackend
 ) -> Service:
-    if domain.example_start is not None:
-        domain.check_configuration(domain.example_start())  # loads the kinematics' code
+    example = core.example_start()
+    core.check_configuration(example)  # loads the kinematics' code before the first request
     manager = ExecutionManager(
-        store, hub, robot, domain, start_tolerance_deg=settings.start_tolerance_deg
+        store,
+        hub,
+        robot,
+        start_tolerance_deg=settings.start_tolerance_deg,
+        example_start=example,
     )
     interrupted = manager.recover()
     if interrupted:
@@ -159,13 +162,13 @@ def _start_parts(
     jobs = PlanningJobs(
         store,
         hub,
-        domain.plan,
+        planner.plan,
         workers=settings.workers,
         max_attempts=settings.max_attempts,
-        warm_up=domain.warm_up,
+        warm_up=planner.warm_up,
     )
     jobs.start()
-    return Service(settings, store, hub, domain, jobs, manager, robot)
+    return Service(settings, store, hub, jobs, manager, robot)
 
 
 def _stop(service: Service) -> None:

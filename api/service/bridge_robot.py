@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from api.service.domain import Domain
+from api.service.core import example_start
 from api.service.robot import ExecutionOutcome, ModuleReading, OutcomeStatus, RobotKind
 from api.service.settings import ServiceSettings
 from api.service.store import Store
@@ -267,7 +267,7 @@ def _locked_connectors(configuration: dict[str, Any] | None) -> dict[str, frozen
     return {m: frozenset(c) for m, c in out.items()}
 
 
-def robot_from_settings(settings: ServiceSettings, store: Store, domain: Domain) -> BridgeRobot:
+def robot_from_settings(settings: ServiceSettings, store: Store) -> BridgeRobot:
     """The robot the settings name: hardware ports, simulated ids, or the paper's example.
 
     Simulated modules start where the store last saw them (their angles, their locked
@@ -280,7 +280,7 @@ def robot_from_settings(settings: ServiceSettings, store: Store, domain: Domain)
     known: dict[str, Any] = dict(store.robot_value("slg_deg") or {})
     sim_ids = settings.sim_modules
     if not sim_ids and not settings.hardware:
-        example = domain.example_start() if domain.example_start else None
+        example = example_start()
         if example is not None:
             configuration = configuration or example
             sim_ids = tuple(m["id"] for m in example["modules"])

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import asyncio
+import hashlib
 import hmac
+import json
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Annotated
+from typing import Annotated, Any, Generic, TypeVar
 
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from api.service.domain import Domain
+from api.service.core import ConfigurationCheck, check_configuration
 from api.service.events import EventHub
 from api.service.executions import ExecutionManager
 from api.service.jobs import PlanningJobs
@@ -20,25 +23,28 @@ from api.service.robot import RobotBackend
 from api.service.settings import ServiceSettings
 from api.service.store import Store
 
-__all__ = ["Authorized", "LruBytes", "Service", "ServiceDep", "get_service", "require_token"]
+__all__ = ["Authorized", "Lru", "Service", "ServiceDep", "get_service", "require_token"]
+
+V = TypeVar("V")
 
 
-class LruBytes:
-    """A small least-recently-used map of response bodies (thread-safe)."""
+class Lru(Generic[V]):
+    """A small least-recently-used map (thread-safe): bodies of answers that no longer
+    change, checks of documents already checked."""
 
     def __init__(self, capacity: int = 512) -> None:
         self._capacity = capacity
-        self._items: OrderedDict[str, bytes] = OrderedDict()
+        self._items: OrderedDict[str, V] = OrderedDict()
         self._lock = threading.Lock()
 
-    def get(self, key: str) -> bytes | None:
+    def get(self, key: str) -> V | None:
         with self._lock:
             value = self._items.get(key)
             if value is not None:
                 self._items.move_to_end(key)
             return value
 
-    def put(self, key: str, value: bytes) -> None:
+    def put(self, key: str, value: V) -> None:
         with self._lock:
             self._items[key] = value
             self._items.move_to_end(key)
@@ -53,11 +59,23 @@ class Service:
     settings: ServiceSettings
     store: Store
     hub: EventHub
-    domain: Domain
     jobs: PlanningJobs
     executions: ExecutionManager
     robot: RobotBackend
-    finished_plans: LruBytes = field(default_factory=LruBytes)
+    finished_plans: Lru[bytes] = field(default_factory=Lru)
+    finished_executions: Lru[bytes] = field(default_factory=Lru)
+    checks: Lru[ConfigurationCheck] = field(default_factory=Lru)
+
+    async def check(self, document: Any) -> ConfigurationCheck:
+        """:func:`api.service.core.check_configuration`, off the event loop, once per
+        distinct document (a configuration is a value: the same text, the same check)."""
+        text = json.dumps(document, sort_keys=True, separators=(",", ":"))
+        key = hashlib.sha256(text.encode()).hexdigest()
+        check = self.checks.get(key)
+        if check is None:
+            check = await asyncio.to_thread(check_configuration, document)
+            self.checks.put(key, check)
+        return check
 
 
 async def get_service(request: Request) -> Service:

@@ -1,77 +1,91 @@
-"""What the service asks of the rest of the project, in one place.
+"""The two parts the service is given rather than builds: its planner and its robot.
 
-:class:`Domain` bundles the calls the service makes into the core: checking a
-configuration, planning (run in a worker process), replaying a plan, rendering its
-preview and applying a step's connection changes to the robot's topology.
-:func:`default_domain` wires the project's own implementations; a test may pass
-its own :class:`Domain` to ``create_app``.
+``create_app(settings, planner=..., robot=...)`` takes both; the project's own are
+:data:`PROJECT_PLANNER` (``planner.plan`` in worker processes) and the hardware
+bridge's robot (:func:`api.service.bridge_robot.robot_from_settings`). Everything else
+the service needs of the core it calls directly (:mod:`api.service.core`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Protocol
 
-from api.service.jobs import PlanFunction
-from api.service.problems import ProblemItem
+from api.service.robot import RobotBackend
+from api.service.settings import ServiceSettings
+from api.service.store import Store
 
-__all__ = ["ConfigurationCheck", "Domain", "default_domain"]
+__all__ = ["PROJECT_PLANNER", "PlanFunction", "Planner", "RobotFactory", "plan_job", "warm_up"]
+
+
+class PlanFunction(Protocol):
+    """The planning call a job makes (a module-level function, so that it pickles).
+
+    ``start`` and ``goal`` are checked configuration documents, ``options`` the
+    request's planner options (:class:`api.service.schemas.PlanRequest`'s, with the
+    time limit filled in); returns the plan document as JSON data. Raises the
+    project's planning errors (``PlanningCancelled`` when ``should_stop`` said so).
+    """
+
+    def __call__(
+        self,
+        start: dict[str, Any],
+        goal: dict[str, Any],
+        options: dict[str, Any],
+        *,
+        should_stop: Callable[[], bool],
+        progress: Callable[[dict[str, Any]], None],
+    ) -> dict[str, Any]: ...
 
 
 @dataclass(frozen=True)
-class ConfigurationCheck:
-    """The outcome of checking a configuration document.
+class Planner:
+    """What the planning workers run: ``plan`` for each job, ``warm_up`` once in every
+    fresh worker process before its first job (imports); both module-level functions."""
 
-    ``errors`` lists every problem (structural and geometric) with its place in the
-    document; ``configuration`` is the normalised document when it parsed.
-    """
-
-    valid: bool
-    errors: list[ProblemItem] = field(default_factory=list)
-    key: str | None = None
-    configuration: dict[str, Any] | None = None
-
-
-@dataclass(frozen=True)
-class Domain:
-    """The core calls of the service.
-
-    Attributes:
-        check_configuration: document -> :class:`ConfigurationCheck` (never raises
-            for a bad document; the problems are the answer).
-        plan: the planning function run in a worker process (a module-level function).
-        replay: (plan document, the request's planner options) -> the simulator's
-            report as JSON data (``"ok"``, ``"steps"``); the options say how the
-            goal is matched.
-        preview: (plan document, options) -> a standalone HTML page.
-        apply_changes: (configuration, journal entries of confirmed steps) -> the
-            configuration with their connections made and released.
-        slg_of: configuration -> module id -> its six SLG angles (deg).
-        with_slg: (configuration, module id -> six SLG angles) -> the configuration
-            with those joint states.
-        topology_differences: (robot's configuration, plan's start) -> every
-            module, connection or deflection in which their topologies differ.
-        example_start: the configuration simulated modules start in (the paper's
-            example), or ``None``.
-        warm_up: run once in every planning process before its first job (imports),
-            a module-level function; or ``None``.
-    """
-
-    check_configuration: Callable[[Any], ConfigurationCheck]
     plan: PlanFunction
-    replay: Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]
-    preview: Callable[[dict[str, Any], dict[str, Any]], str]
-    apply_changes: Callable[[dict[str, Any], list[dict[str, Any]]], dict[str, Any]]
-    slg_of: Callable[[dict[str, Any]], dict[str, list[float]]]
-    with_slg: Callable[[dict[str, Any], dict[str, list[float]]], dict[str, Any]]
-    topology_differences: Callable[[dict[str, Any], dict[str, Any]], list[ProblemItem]]
-    example_start: Callable[[], dict[str, Any]] | None = None
     warm_up: Callable[[], None] | None = None
 
 
-def default_domain() -> Domain:
-    """The project's own implementations (imported here, not at module import)."""
-    from api.service.core_adapters import domain
+#: The robot the service drives, built at start-up from the settings and the store
+#: (simulated modules start where the store last saw them).
+RobotFactory = Callable[[ServiceSettings, Store], RobotBackend]
 
-    return domain()
+
+def plan_job(
+    start: dict[str, Any],
+    goal: dict[str, Any],
+    options: dict[str, Any],
+    *,
+    should_stop: Callable[[], bool],
+    progress: Callable[[dict[str, Any]], None],
+) -> dict[str, Any]:
+    """One planning call (:func:`planner.plan`) on configuration documents; runs in a
+    planning worker process. Returns the plan document as JSON data.
+
+    Raises:
+        InvalidProblem, NoPlanFound, PlanningTimeout, PlanningCancelled: the planner's.
+        InputError: an option the planner refuses.
+    """
+    from api.service.core import configuration
+    from api.service.schemas import plan_options
+    from planner import plan
+
+    document = plan(
+        configuration(start),
+        configuration(goal),
+        plan_options(options),
+        should_stop=should_stop,
+        progress=progress,
+    )
+    out: dict[str, Any] = document.model_dump(mode="json")
+    return out
+
+
+def warm_up() -> None:
+    """In a fresh planning process: load the planner before the first job needs it."""
+    import planner  # noqa: F401
+
+
+PROJECT_PLANNER = Planner(plan=plan_job, warm_up=warm_up)

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from typing import Any
 
-from api.service.domain import Domain
+from api.service import core
 from api.service.events import EventHub
 from api.service.problems import ApiProblem, ProblemItem, item, not_found
 from api.service.robot import ModuleReading, RobotBackend
@@ -25,6 +26,8 @@ _log = logging.getLogger("modur.service.executions")
 SLG_NAMES = ("AB", "AC", "AD", "BC", "BD", "CD")
 ROBOT_CONFIGURATION = "configuration"
 ROBOT_SLG = "slg_deg"
+#: How old a reading of the devices ``GET /robot`` may answer with (seconds).
+READING_MAX_AGE_S = 0.25
 
 
 def start_state_problems(
@@ -63,17 +66,20 @@ class ExecutionManager:
         store: Store,
         hub: EventHub,
         robot: RobotBackend,
-        domain: Domain,
         *,
         start_tolerance_deg: float,
+        example_start: dict[str, Any] | None = None,
     ) -> None:
-        self._store, self._hub, self._robot, self._domain = store, hub, robot, domain
+        self._store, self._hub, self._robot = store, hub, robot
+        self._example_start = example_start
         self._tolerance = start_tolerance_deg
         self._lock = threading.Lock()
         self._busy: dict[str, str] = {}  # module id -> execution id
         self._abort: dict[str, threading.Event] = {}
         self._threads: dict[str, threading.Thread] = {}
         self._stopping = False
+        self._read_lock = threading.Lock()  # one reading of the devices at a time
+        self._latest: tuple[float, dict[str, ModuleReading]] | None = None
 
     # ------------------------------------------------------------- recovery
     def recover(self) -> list[str]:
@@ -94,24 +100,45 @@ class ExecutionManager:
             }
             if self._store.set_execution_status(row["id"], "interrupted", error=error):
                 interrupted.append(row["id"])
-        example = self._domain.example_start
+        example = self._example_start
         if (
             example is not None
             and self._robot.kind == "simulated"
             and self._store.robot_value(ROBOT_CONFIGURATION) is None
         ):
-            self._store.set_robot_value(ROBOT_CONFIGURATION, example())
+            self._store.set_robot_value(ROBOT_CONFIGURATION, example)
         self.remember_measured()
         return interrupted
 
     def remember_measured(self) -> dict[str, ModuleReading]:
-        """Read every module and keep the angles as the robot's last known state."""
+        """Read every module now and keep the angles as the robot's last known state."""
+        with self._read_lock:
+            return self._measure()
+
+    def readings(self) -> dict[str, ModuleReading]:
+        """A recent reading of every module: the latest when it is at most
+        :data:`READING_MAX_AGE_S` old, else a new one (callers share one reading)."""
+        with self._read_lock:
+            fresh = self.fresh_readings()
+            return fresh if fresh is not None else self._measure()
+
+    def fresh_readings(self) -> dict[str, ModuleReading] | None:
+        """The latest reading when it is at most :data:`READING_MAX_AGE_S` old."""
+        latest = self._latest
+        if latest is None or time.monotonic() - latest[0] > READING_MAX_AGE_S:
+            return None
+        return latest[1]
+
+    def _measure(self) -> dict[str, ModuleReading]:
         readings = self._robot.read()
-        known: dict[str, Any] = dict(self._store.robot_value(ROBOT_SLG) or {})
+        self._latest = (time.monotonic(), readings)
+        stored: dict[str, Any] = self._store.robot_value(ROBOT_SLG) or {}
+        known = dict(stored)
         for module_id, reading in readings.items():
             if reading.ok and reading.slg_deg is not None:
                 known[module_id] = list(reading.slg_deg)
-        self._store.set_robot_value(ROBOT_SLG, known)
+        if known != stored:  # a write is a disk sync: only when something moved
+            self._store.set_robot_value(ROBOT_SLG, known)
         return readings
 
     # ---------------------------------------------------------------- start
@@ -131,7 +158,7 @@ class ExecutionManager:
                 "plan_not_succeeded", f"plan {plan_id} is {plan_row['status']}, not succeeded"
             )
         plan = plan_row["plan"]
-        expected = self._domain.slg_of(plan["start"])
+        expected = core.slg_of(plan["start"])
         modules = sorted(expected)
         unknown = [m for m in modules if m not in self._robot.module_ids]
         if unknown:
@@ -162,7 +189,7 @@ class ExecutionManager:
     def _check_start(self, plan: dict[str, Any], expected: dict[str, list[float]]) -> None:
         robot_config = self._store.robot_value(ROBOT_CONFIGURATION)
         if robot_config is not None:
-            differences = self._domain.topology_differences(robot_config, plan["start"])
+            differences = core.topology_differences(robot_config, plan["start"])
             if differences:
                 raise ApiProblem(
                     "start_state_mismatch",
@@ -249,7 +276,7 @@ class ExecutionManager:
             config = self._store.robot_value(ROBOT_CONFIGURATION)
             if config is not None:
                 self._store.set_robot_value(
-                    ROBOT_CONFIGURATION, self._domain.apply_changes(config, [entry])
+                    ROBOT_CONFIGURATION, core.apply_changes(config, [entry])
                 )
 
     # ---------------------------------------------------------------- abort
@@ -303,7 +330,7 @@ class ExecutionManager:
             angles = [x for x in (r.slg_deg or ()) if x is not None]
             if r.ok and len(angles) == len(SLG_NAMES):
                 measured[m] = angles
-        out: dict[str, Any] = self._domain.with_slg(config, measured)
+        out: dict[str, Any] = core.with_slg(config, measured)
         return out
 
     def stop(self, timeout_s: float = 5.0) -> None:

@@ -28,36 +28,18 @@ from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
+from api.service.domain import PlanFunction
 from api.service.events import EventHub
 from api.service.problems import problem_from_error
 from api.service.store import Store
 from topology.errors import ModurError, PlanningCancelled, PlanningTimeout
 
-__all__ = ["PlanFunction", "PlanningJobs", "hard_deadline_s"]
+__all__ = ["PlanningJobs", "hard_deadline_s"]
 
 _log = logging.getLogger("modur.service.jobs")
 PROGRESS_INTERVAL_S = 0.25
-
-
-class PlanFunction(Protocol):
-    """The planning call a job makes (a module-level function, so that it pickles).
-
-    ``start`` and ``goal`` are configuration documents, ``options`` the request's
-    planner options; returns the plan document as JSON data. Raises the project's
-    planning errors (``PlanningCancelled`` when ``should_stop`` said so).
-    """
-
-    def __call__(
-        self,
-        start: dict[str, Any],
-        goal: dict[str, Any],
-        options: dict[str, Any],
-        *,
-        should_stop: Callable[[], bool],
-        progress: Callable[[dict[str, Any]], None],
-    ) -> dict[str, Any]: ...
 
 
 def hard_deadline_s(time_limit_s: float) -> float:

@@ -17,7 +17,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from topology import errors as errs
@@ -94,7 +94,11 @@ class ProblemItem(BaseModel):
 
 
 class Problem(BaseModel):
-    """An RFC 9457 problem details object with MODUR's stable ``code``."""
+    """An RFC 9457 problem details object with MODUR's stable ``code`` (and, as RFC 9457
+    allows, members of its own, such as an interrupted execution's
+    ``last_confirmed_step``)."""
+
+    model_config = ConfigDict(extra="allow")
 
     type: str
     title: str

@@ -2,6 +2,9 @@
 
 Configurations travel as the configuration file's JSON (the topology schema);
 plans as the plan document (``topology.plan``). Angles are degrees, times seconds.
+A plan request's options are the library's :class:`planner.PlanOptions` with the same
+defaults (the time limit's is the service's ``--time-limit``, itself the library's
+unless set); :func:`plan_options` turns them into one.
 """
 
 from __future__ import annotations
@@ -11,7 +14,9 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, field_validator
 
 from api.service.problems import Problem, ProblemItem
-from planner.paths import PLANNERS
+from planner import ALL_MODULES, PLANNERS, PlanOptions
+from topology.document import ConfigurationDocument
+from topology.plan import PlanDocument
 
 __all__ = [
     "CancelPublic",
@@ -26,6 +31,8 @@ __all__ = [
     "RobotPublic",
     "StopPublic",
     "ValidationPublic",
+    "joint_states",
+    "plan_options",
 ]
 
 PlanStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
@@ -48,27 +55,71 @@ class _Request(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+_LIBRARY = PlanOptions()  # the library's defaults are the service's
+GoalJointStates = (
+    list[Annotated[str, Field(min_length=1, max_length=64)]] | Literal["all", "none"] | None
+)
+
+
+def joint_states(value: GoalJointStates) -> tuple[str, ...]:
+    """Every spelling of ``goal_joint_states`` in the library's: ``("*",)`` for every
+    goal module (``null``, ``"all"``, ``["*"]``), ``()`` for none (``[]``, ``"none"``)."""
+    if value is None or value == "all":
+        return ALL_MODULES
+    if value == "none":
+        return ()
+    return ALL_MODULES if "*" in value else tuple(value)
+
+
+def plan_options(options: dict[str, Any]) -> PlanOptions:
+    """A stored plan request's options (``PlanRequest``'s, time limit filled in) as the
+    library's :class:`planner.PlanOptions`.
+
+    Raises:
+        InputError: an option the planner refuses.
+    """
+    return PlanOptions(
+        planner=options.get("planner", _LIBRARY.planner),
+        ompl_planner=options.get("ompl_planner", _LIBRARY.ompl_planner),
+        time_limit_s=float(options.get("time_limit_s") or _LIBRARY.time_limit_s),
+        max_expansions=options.get("max_expansions") or _LIBRARY.max_expansions,
+        seed=int(options.get("seed", _LIBRARY.seed)),
+        match=options.get("match", _LIBRARY.match),
+        goal_joint_states=joint_states(options.get("goal_joint_states")),
+    )
+
+
 class PlanRequest(_Request):
     """``POST /plans``: start and goal (a configuration, or the id of a stored one)."""
 
     start: ConfigurationRef = Field(description="a configuration document or its id")
     goal: ConfigurationRef = Field(description="a configuration document or its id")
-    planner: Literal["astar", "bfs"] = Field("astar", description="the search")
-    ompl_planner: str = Field("RRTConnect", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_]+$")
+    planner: Literal["astar", "bfs"] = Field(_LIBRARY.planner, description="the search")
+    ompl_planner: str = Field(
+        _LIBRARY.ompl_planner, min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_]+$"
+    )
     time_limit_s: Annotated[float, Strict()] | None = Field(
-        None, gt=0, description="planning time limit (default: the service's)"
+        None, gt=0, description="planning time limit (null: the service's --time-limit)"
     )
-    max_expansions: Annotated[int, Strict()] | None = Field(None, ge=1, le=10_000_000)
-    seed: Annotated[int, Strict()] = Field(0, ge=0, le=2**32 - 1)
+    max_expansions: Annotated[int, Strict()] | None = Field(
+        _LIBRARY.max_expansions, ge=1, le=10_000_000, description="null: the default"
+    )
+    seed: Annotated[int, Strict()] = Field(_LIBRARY.seed, ge=0, le=2**32 - 1)
     match: Literal["renaming", "exact"] = Field(
-        "renaming", description="goal matched up to renaming modules, or by exact ids"
+        _LIBRARY.match, description="goal matched up to renaming modules, or by exact ids"
     )
-    goal_joint_states: list[Annotated[str, Field(min_length=1, max_length=64)]] | None = Field(
-        None,
-        max_length=1000,
-        description="goal module ids whose joint states the plan must reach; "
-        "null (default): every module's; []: the topology only",
+    goal_joint_states: GoalJointStates = Field(
+        "all" if _LIBRARY.goal_joint_states == ALL_MODULES else "none",
+        description="goal modules whose joint states the plan must reach: 'all' "
+        "(default; also null or ['*']), 'none' (also []: the topology alone) or their ids",
     )
+
+    @field_validator("goal_joint_states")
+    @classmethod
+    def _at_most(cls, value: GoalJointStates) -> GoalJointStates:
+        if isinstance(value, list) and len(value) > 1000:
+            raise ValueError("at most 1000 module ids")
+        return value
 
     @field_validator("ompl_planner")
     @classmethod
@@ -83,8 +134,8 @@ class PlanPublic(BaseModel):
 
     id: str
     status: PlanStatus
-    plan: dict[str, Any] | None = Field(description="the plan document once succeeded")
-    error: dict[str, Any] | None = Field(description="a problem object once failed")
+    plan: PlanDocument | None = Field(description="the plan document once succeeded")
+    error: Problem | None = Field(description="a problem object once failed or cancelled")
     stats: dict[str, Any] = Field(description="planner statistics (running: latest progress)")
     attempts: int
     cancel_requested: bool
@@ -105,7 +156,7 @@ class ConfigurationPublic(BaseModel):
 
     id: str
     key: str | None = Field(description="canonical key: equal up to renaming modules")
-    configuration: dict[str, Any]
+    configuration: ConfigurationDocument
 
 
 class ValidationPublic(BaseModel):
@@ -133,7 +184,7 @@ class ExecutionPublic(BaseModel):
     steps_done: int
     last_confirmed_step: int | None
     journal: list[dict[str, Any]]
-    error: dict[str, Any] | None
+    error: Problem | None
     abort_requested: bool
     created_at: float
     updated_at: float
@@ -159,7 +210,7 @@ class RobotPublic(BaseModel):
     """``GET /robot``."""
 
     modules: dict[str, ModuleReadingPublic]
-    configuration: dict[str, Any] | None = Field(
+    configuration: ConfigurationDocument | None = Field(
         description="topology from the execution journal, joint states as measured"
     )
     topology_source: str

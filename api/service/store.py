@@ -24,11 +24,11 @@ from api.service.store_base import (
     SCHEMA_VERSION,
     EventRow,
     IdempotencyRecord,
-    StoreBase,
     new_id,
 )
 from api.service.store_base import dumps as _dumps
 from api.service.store_base import loads as _loads
+from api.service.store_views import StoreViews
 
 __all__ = [
     "EXECUTION_ACTIVE",
@@ -43,7 +43,7 @@ __all__ = [
 ]
 
 
-class Store(StoreBase):
+class Store(StoreViews):
     """The SQLite database at ``path`` (created and migrated on open).
 
     Raises:

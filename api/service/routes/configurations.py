@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from typing import Any
 
 from fastapi import APIRouter, Body, Response, status
@@ -22,35 +23,38 @@ ConfigurationBody = Body(description="a configuration document (the configuratio
     response_model=ConfigurationPublic,
     responses={422: {"description": "invalid configuration: every problem with its place"}},
 )
-def create_configuration(
+async def create_configuration(
     service: ServiceDep, response: Response, document: dict[str, Any] = ConfigurationBody
 ) -> ConfigurationPublic:
     """Store a valid configuration; answers its id (Location) and canonical key."""
-    check = service.domain.check_configuration(document)
+    check = await service.check(document)
     if not check.valid or check.configuration is None:
         raise ApiProblem(
-            "validation_error",
-            summary(check.errors, "invalid configuration"),
-            errors=check.errors,
+            "validation_error", summary(check.errors, "invalid configuration"), errors=check.errors
         )
-    config_id = service.store.add_configuration(check.configuration, check.key)
+    public = ConfigurationPublic.model_validate(
+        {"id": "cfg_", "key": check.key, "configuration": check.configuration}
+    )
+    config_id = await asyncio.to_thread(
+        service.store.add_configuration, check.configuration, check.key
+    )
     response.headers["Location"] = f"/configurations/{config_id}"
-    return ConfigurationPublic(id=config_id, key=check.key, configuration=check.configuration)
+    return public.model_copy(update={"id": config_id})
 
 
 @router.post("/configurations/validate", response_model=ValidationPublic)
-def validate_configuration(
+async def validate_configuration(
     service: ServiceDep, document: dict[str, Any] = ConfigurationBody
 ) -> ValidationPublic:
     """Check a configuration (structure and geometry) without storing it."""
-    check = service.domain.check_configuration(document)
+    check = await service.check(document)
     return ValidationPublic(valid=check.valid, key=check.key, errors=check.errors)
 
 
 @router.get("/configurations/{config_id}", response_model=ConfigurationPublic)
-def get_configuration(config_id: str, service: ServiceDep) -> ConfigurationPublic:
+async def get_configuration(config_id: str, service: ServiceDep) -> Response:
     """A stored configuration."""
-    row = service.store.get_configuration(config_id)
-    if row is None:
+    body = service.store.configuration_json(config_id)  # a key lookup: on the loop
+    if body is None:
         raise not_found("configuration", config_id)
-    return ConfigurationPublic(**row)
+    return Response(body, media_type="application/json")

@@ -55,9 +55,19 @@ def create_execution(
 
 
 @router.get("/executions/{execution_id}", response_model=ExecutionPublic)
-def get_execution(execution_id: str, service: ServiceDep) -> ExecutionPublic:
+async def get_execution(execution_id: str, service: ServiceDep) -> Response:
     """An execution: status, steps done and the journal of confirmed steps."""
-    return _public(_row(service, execution_id))
+    # answered on the event loop from the stored JSON text; a finished execution's
+    # body never changes, so it is kept
+    body = service.finished_executions.get(execution_id)
+    if body is None:
+        view = service.store.execution_json(execution_id)
+        if view is None:
+            raise not_found("execution", execution_id)
+        status_now, body = view
+        if status_now in EXECUTION_TERMINAL:
+            service.finished_executions.put(execution_id, body)
+    return Response(body, media_type="application/json")
 
 
 @router.post(

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Query, Response, status
 from fastapi.responses import HTMLResponse, JSONResponse, StreamingResponse
 
+from api.service import core
 from api.service.context import Service, ServiceDep
 from api.service.events import final_status, sse_stream
 from api.service.problems import ApiProblem, ProblemItem, item, not_found, summary
-from api.service.schemas import CancelPublic, PlanPublic, PlanRequest
+from api.service.schemas import CancelPublic, PlanPublic, PlanRequest, joint_states
 from api.service.store import PLAN_TERMINAL
 
 __all__ = ["router"]
@@ -25,17 +27,17 @@ SSE_RESPONSE: dict[int | str, dict[str, Any]] = {
 }
 
 
-def _resolve(
+async def _resolve(
     service: Service, ref: dict[str, Any] | str, where: str, errors: list[ProblemItem]
 ) -> dict[str, Any] | None:
     if isinstance(ref, str):
-        row = service.store.get_configuration(ref)
+        row = service.store.get_configuration(ref)  # stored ones were checked when stored
         if row is None:
             errors.append(item([where], f"no stored configuration with id {ref!r}"))
             return None
         configuration: dict[str, Any] = row["configuration"]
         return configuration
-    check = service.domain.check_configuration(ref)
+    check = await service.check(ref)
     for e in check.errors:
         errors.append(
             item([where], e.detail, e.code).model_copy(
@@ -43,20 +45,6 @@ def _resolve(
             )
         )
     return check.configuration if check.valid else None
-
-
-def _public(row: dict[str, Any]) -> PlanPublic:
-    return PlanPublic(
-        id=row["id"],
-        status=row["status"],
-        plan=row["plan"],
-        error=row["error"],
-        stats=row["stats"] or {},
-        attempts=row["attempts"],
-        cancel_requested=row["cancel_requested"],
-        created_at=row["created_at"],
-        updated_at=row["updated_at"],
-    )
 
 
 def _plan_row(service: Service, plan_id: str) -> dict[str, Any]:
@@ -67,11 +55,14 @@ def _plan_row(service: Service, plan_id: str) -> dict[str, Any]:
 
 
 @router.post("/plans", status_code=status.HTTP_202_ACCEPTED, response_model=PlanPublic)
-def create_plan(request: PlanRequest, service: ServiceDep, response: Response) -> PlanPublic:
-    """Queue a planning job from ``start`` to ``goal``; answers at once (Location)."""
+async def create_plan(request: PlanRequest, service: ServiceDep) -> Response:
+    """Queue a planning job from ``start`` to ``goal``; answers at once (Location).
+
+    Accepting checks the request (a configuration already checked is not checked
+    again) and stores it; the planning is the workers'."""
     errors: list[ProblemItem] = []
-    start = _resolve(service, request.start, "start", errors)
-    goal = _resolve(service, request.goal, "goal", errors)
+    start = await _resolve(service, request.start, "start", errors)
+    goal = await _resolve(service, request.goal, "goal", errors)
     limit = request.time_limit_s or service.settings.default_time_limit_s
     if limit > service.settings.max_time_limit_s:
         errors.append(
@@ -81,7 +72,7 @@ def create_plan(request: PlanRequest, service: ServiceDep, response: Response) -
                 f"{service.settings.max_time_limit_s:g} s",
             )
         )
-    if goal is not None and request.goal_joint_states is not None:
+    if goal is not None and isinstance(request.goal_joint_states, list):
         errors += _goal_joint_state_problems(request.goal_joint_states, goal)
     if errors or start is None or goal is None:
         raise ApiProblem(
@@ -90,14 +81,18 @@ def create_plan(request: PlanRequest, service: ServiceDep, response: Response) -
             errors=errors,
         )
     options = request.model_dump(exclude={"start", "goal"})
-    options["time_limit_s"] = limit
-    plan_id = service.store.create_plan({"start": start, "goal": goal, "options": options})
+    wanted = joint_states(request.goal_joint_states)  # in the library's spelling
+    options.update(time_limit_s=limit, goal_joint_states=list(wanted))
+    stored = {"start": start, "goal": goal, "options": options}
+    plan_id = await asyncio.to_thread(service.store.create_plan, stored)
     service.jobs.wake()
-    response.headers["Location"] = f"/plans/{plan_id}"
-    return _public(_plan_row(service, plan_id))
+    view = service.store.plan_view_json(plan_id)
+    assert view is not None
+    headers = {"Location": f"/plans/{plan_id}"}
+    return Response(view[1], status_code=202, media_type="application/json", headers=headers)
 
 
-def _goal_joint_state_problems(wanted: list[str], goal: dict[str, Any]) -> list[ProblemItem]:
+def _goal_joint_state_problems(wanted: tuple[str, ...], goal: dict[str, Any]) -> list[ProblemItem]:
     """Every id of ``goal_joint_states`` that is not a goal module (``"*"``: all)."""
     have = {m["id"] for m in goal.get("modules", [])}
     return [
@@ -198,14 +193,24 @@ def _succeeded(service: Service, plan_id: str) -> tuple[dict[str, Any], dict[str
 
 
 @router.get("/plans/{plan_id}/replay", responses=CONFLICT)
-def plan_replay(plan_id: str, service: ServiceDep) -> JSONResponse:
+async def plan_replay(plan_id: str, service: ServiceDep) -> Response:
     """The simulator's replay report of a succeeded plan (``ok``, ``steps``)."""
     cached = service.store.artifact(plan_id, "replay")
     if cached is None:
-        report = service.domain.replay(*_succeeded(service, plan_id))
-        cached = json.dumps(report, allow_nan=False)
-        service.store.cache_artifact(plan_id, "replay", cached)
-    return JSONResponse(json.loads(cached))
+        cached = await asyncio.to_thread(_replay_text, service, plan_id)
+    return Response(cached, media_type="application/json")
+
+
+def _replay_text(service: Service, plan_id: str) -> str:
+    text = json.dumps(core.replay_report(*_succeeded(service, plan_id)), allow_nan=False)
+    service.store.cache_artifact(plan_id, "replay", text)
+    return text
+
+
+def _preview_text(service: Service, plan_id: str) -> str:
+    text = core.preview_html(*_succeeded(service, plan_id))
+    service.store.cache_artifact(plan_id, "preview", text)
+    return text
 
 
 @router.get(
@@ -213,10 +218,9 @@ def plan_replay(plan_id: str, service: ServiceDep) -> JSONResponse:
     response_class=HTMLResponse,
     responses={200: {"content": {"text/html": {}}, "description": "standalone HTML"}, **CONFLICT},
 )
-def plan_preview(plan_id: str, service: ServiceDep) -> HTMLResponse:
+async def plan_preview(plan_id: str, service: ServiceDep) -> HTMLResponse:
     """A standalone HTML animation of a succeeded plan (works offline)."""
     cached = service.store.artifact(plan_id, "preview")
     if cached is None:
-        cached = service.domain.preview(*_succeeded(service, plan_id))
-        service.store.cache_artifact(plan_id, "preview", cached)
+        cached = await asyncio.to_thread(_preview_text, service, plan_id)
     return HTMLResponse(cached)

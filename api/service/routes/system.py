@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import asyncio
+import functools
+import json
 from importlib.metadata import PackageNotFoundError, version
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 
 from api.service.context import ServiceDep
 from api.service.schemas import HealthPublic, ModuleReadingPublic, RobotPublic
@@ -14,6 +17,7 @@ __all__ = ["router"]
 router = APIRouter(tags=["system"])
 
 
+@functools.cache
 def _version() -> str:
     try:
         return version("modur")
@@ -22,29 +26,33 @@ def _version() -> str:
 
 
 @router.get("/robot", response_model=RobotPublic)
-def get_robot(service: ServiceDep) -> RobotPublic:
-    """The robot now: SLG angles measured by the devices, topology from the journal."""
-    readings = service.executions.remember_measured()
+async def get_robot(service: ServiceDep) -> Response:
+    """The robot now: SLG angles the devices measured at most 0.25 s ago, topology from
+    the execution journal."""
+    readings = service.executions.fresh_readings()
+    if readings is None:  # reading the devices is I/O: off the event loop
+        readings = await asyncio.to_thread(service.executions.readings)
     config = service.executions.robot_configuration(readings)
-    return RobotPublic(
-        modules={
+    body = {  # RobotPublic's shape; the configuration is a checked document already
+        "modules": {
             m: ModuleReadingPublic(
                 slg_deg=None if r.slg_deg is None else list(r.slg_deg), ok=r.ok, detail=r.detail
-            )
+            ).model_dump()
             for m, r in sorted(readings.items())
         },
-        configuration=config,
-        topology_source="execution journal" if config is not None else "unknown",
-        last_execution=service.store.last_execution_id(),
-        busy_modules=service.executions.busy_modules(),
-    )
+        "configuration": config,
+        "topology_source": "execution journal" if config is not None else "unknown",
+        "last_execution": service.store.last_execution_id(),
+        "busy_modules": service.executions.busy_modules(),
+    }
+    return Response(json.dumps(body, allow_nan=False), media_type="application/json")
 
 
 @router.get("/health", response_model=HealthPublic)
-def health(service: ServiceDep) -> HealthPublic:
+async def health(service: ServiceDep) -> HealthPublic:
     """Liveness and a summary: modules served, planning workers and queue."""
     running = service.jobs.running()
-    queued = len(service.store.queued_plans())
+    queued = service.store.count_queued()
     return HealthPublic(
         status="ok",
         version=_version(),

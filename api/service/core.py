@@ -1,20 +1,23 @@
-"""The project's own implementations of :class:`api.service.domain.Domain`'s calls.
+"""What the service asks of the project's core, called directly: checking a
+configuration, replaying and previewing a plan, following the robot's topology
+through an execution's journal.
 
 Configuration checks speak the configuration file's JSON paths; they become the
-problem items (JSON pointer and JSONPath) of the HTTP answers here.
+problem items (JSON pointer and JSONPath) of the HTTP answers here. Planning, the one
+call the service runs elsewhere (in worker processes) and lets a caller choose, is
+:mod:`api.service.domain`'s.
 """
 
 from __future__ import annotations
 
 import json
 import re
-from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
-from api.service.domain import ConfigurationCheck, Domain
 from api.service.problems import ProblemItem, item
 from kinematics.assembly_validation import document_problems
 from topology.canonical import canonical_key
@@ -30,22 +33,38 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EXAMPLES",
+    "ConfigurationCheck",
     "apply_changes",
     "check_configuration",
-    "domain",
+    "configuration",
     "example_start",
+    "goal_joint_states",
     "parse_json_path",
-    "plan_job",
     "preview_html",
     "replay_report",
     "slg_of",
     "topology_differences",
-    "warm_up",
     "with_slg",
 ]
 
 #: The example configurations of the checkout this package runs from.
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "paper_transition"
+
+
+@dataclass(frozen=True)
+class ConfigurationCheck:
+    """The outcome of checking a configuration document.
+
+    ``errors`` lists every problem (structural and geometric) with its place in the
+    document; ``configuration`` is the normalised document when it parsed.
+    """
+
+    valid: bool
+    errors: list[ProblemItem] = field(default_factory=list)
+    key: str | None = None
+    configuration: dict[str, Any] | None = None
+
+
 _TOKEN = re.compile(r"\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]|\[\"((?:[^\"\\]|\\.)*)\"\]")
 
 
@@ -107,7 +126,8 @@ def check_configuration(data: Any) -> ConfigurationCheck:
     return ConfigurationCheck(valid=True, key=key, configuration=normalised)
 
 
-def _configuration(data: dict[str, Any]) -> Configuration:
+def configuration(data: dict[str, Any]) -> Configuration:
+    """A checked configuration document (normalised JSON data) as a Configuration."""
     return configuration_from_document(ConfigurationDocument.model_validate(data))
 
 
@@ -117,7 +137,7 @@ def apply_changes(config: dict[str, Any], entries: list[dict[str, Any]]) -> dict
     A connection made between two faces that a released connection already joins
     locks it again; a release leaves the faces together (unlocked), as the plan says.
     """
-    state = _configuration(config)
+    state = configuration(config)
     for entry in entries:
         modules, connectors = entry.get("modules"), entry.get("connectors")
         if not (isinstance(modules, list) and isinstance(connectors, list)):
@@ -216,9 +236,12 @@ def _plan_document(plan: dict[str, Any]) -> PlanDocument:
         raise ReplayError(f"the stored plan is not a plan document: {exc}") from exc
 
 
-def _goal_joint_states(options: dict[str, Any]) -> tuple[str, ...]:
+def goal_joint_states(options: dict[str, Any]) -> tuple[str, ...]:
+    """The goal joint states a request's options ask for, in the library's spelling."""
+    from planner import ALL_MODULES
+
     wanted = options.get("goal_joint_states")
-    return ("*",) if wanted is None else tuple(wanted)
+    return ALL_MODULES if wanted is None else tuple(wanted)
 
 
 def _replay(plan: dict[str, Any], options: dict[str, Any]) -> ReplayReport:
@@ -227,7 +250,7 @@ def _replay(plan: dict[str, Any], options: dict[str, Any]) -> ReplayReport:
     return replay(
         _plan_document(plan),
         up_to_renaming=options.get("match", "renaming") == "renaming",
-        goal_joint_states=_goal_joint_states(options),
+        goal_joint_states=goal_joint_states(options),
     )
 
 
@@ -254,50 +277,6 @@ def preview_html(plan: dict[str, Any], options: dict[str, Any]) -> str:
     return render_html(data, title="MODUR plan preview")
 
 
-def plan_job(
-    start: dict[str, Any],
-    goal: dict[str, Any],
-    options: dict[str, Any],
-    *,
-    should_stop: Callable[[], bool],
-    progress: Callable[[dict[str, Any]], None],
-) -> dict[str, Any]:
-    """One planning call (:func:`planner.plan`) on configuration documents; runs in a
-    planning worker process. Returns the plan document as JSON data.
-
-    Raises:
-        InvalidProblem, NoPlanFound, PlanningTimeout, PlanningCancelled: the planner's.
-        InputError: an option the planner refuses.
-    """
-    from planner import ALL_MODULES, PlanOptions, plan
-
-    wanted = options.get("goal_joint_states")
-    plan_options = PlanOptions(
-        planner=options.get("planner", "astar"),
-        ompl_planner=options.get("ompl_planner", "RRTConnect"),
-        time_limit_s=float(options["time_limit_s"]),
-        max_expansions=options.get("max_expansions") or PlanOptions.max_expansions,
-        seed=int(options.get("seed", 0)),
-        match=options.get("match", "renaming"),
-        goal_joint_states=ALL_MODULES if wanted is None else tuple(wanted),
-    )
-    document = plan(
-        _configuration(start),
-        _configuration(goal),
-        plan_options,
-        should_stop=should_stop,
-        progress=progress,
-    )
-    out: dict[str, Any] = document.model_dump(mode="json")
-    return out
-
-
-def warm_up() -> None:
-    """In a fresh planning process: load the planner before the first job needs it."""
-    import planner
-    import planner.planning  # noqa: F401
-
-
 def example_start() -> dict[str, Any]:
     """The start of the paper's transition experiment (``examples/paper_transition``).
 
@@ -310,19 +289,3 @@ def example_start() -> dict[str, Any]:
     except (OSError, ValueError) as exc:
         raise ConfigurationFormatError(f"{path}: the paper's example is missing ({exc})") from exc
     return data
-
-
-def domain() -> Domain:
-    """The project's planner, simulator, preview and topology rules."""
-    return Domain(
-        check_configuration=check_configuration,
-        plan=plan_job,
-        replay=replay_report,
-        preview=preview_html,
-        apply_changes=apply_changes,
-        slg_of=slg_of,
-        with_slg=with_slg,
-        topology_differences=topology_differences,
-        example_start=example_start,
-        warm_up=warm_up,
-    )

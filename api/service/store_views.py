@@ -1,0 +1,66 @@
+"""Read views of the store for the hot GET routes: the answer's JSON bytes, built from
+the stored JSON text without decoding and encoding the documents again."""
+
+from __future__ import annotations
+
+from api.service.store_base import StoreBase, dumps
+
+__all__ = ["StoreViews"]
+
+
+class StoreViews(StoreBase):
+    """``GET`` bodies straight from the tables (their shapes are the schemas' models)."""
+
+    def configuration_json(self, config_id: str) -> bytes | None:
+        """The ``GET /configurations/{id}`` body; ``None``: no such configuration."""
+        row = (
+            self._conn()
+            .execute("SELECT id, key, body FROM configurations WHERE id = ?", (config_id,))
+            .fetchone()
+        )
+        if row is None:
+            return None
+        head = dumps({"id": row["id"], "key": row["key"]})[:-1]
+        return f'{head},"configuration":{row["body"]}}}'.encode()
+
+    def execution_json(self, execution_id: str) -> tuple[str, bytes] | None:
+        """(status, the ``GET /executions/{id}`` body); ``None``: no such execution."""
+        row = (
+            self._conn()
+            .execute(
+                "SELECT id, plan_id, status, modules, steps_total, steps_done, "
+                "last_confirmed_step, error, abort_requested, created_at, updated_at "
+                "FROM executions WHERE id = ?",
+                (execution_id,),
+            )
+            .fetchone()
+        )
+        if row is None:
+            return None
+        entries = self._conn().execute(
+            "SELECT entry FROM journal WHERE execution_id = ? ORDER BY seq", (execution_id,)
+        )
+        journal = ",".join(r[0] for r in entries)
+        head = dumps(
+            {
+                "id": row["id"],
+                "plan_id": row["plan_id"],
+                "status": row["status"],
+                "steps_total": row["steps_total"],
+                "steps_done": row["steps_done"],
+                "last_confirmed_step": row["last_confirmed_step"],
+                "abort_requested": bool(row["abort_requested"]),
+                "created_at": row["created_at"],
+                "updated_at": row["updated_at"],
+            }
+        )[:-1]
+        body = (
+            f'{head},"modules":{row["modules"]},"journal":[{journal}],'
+            f'"error":{row["error"] or "null"}}}'
+        )
+        return str(row["status"]), body.encode()
+
+    def count_queued(self) -> int:
+        """Plans waiting for a planning worker."""
+        row = self._conn().execute("SELECT count(*) FROM plans WHERE status = 'queued'")
+        return int(row.fetchone()[0])
