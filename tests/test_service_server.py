@@ -7,7 +7,6 @@ execution, then a restart on the same database file.
 from __future__ import annotations
 
 import json
-import os
 import select
 import signal
 import socket
@@ -25,44 +24,10 @@ import pytest
 from api.cli.main import main as modur_main
 from tests.service_doubles import paper_start
 from tests.service_fixtures import JSON, moved_goal, wait_final, wait_status
+from tests.service_server import Server
 
 ROOT = Path(__file__).resolve().parent.parent
 TOKEN = "process-token-42"
-
-
-class Server:
-    """``python -m tests.service_server`` (the service with the trivial planner)."""
-
-    def __init__(self, db: Path, *args: str, env: dict[str, str] | None = None) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "tests.service_server", "--db", str(db), "--port", "0", *args],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env={**os.environ, **(env or {})},
-        )
-        assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()
-        if "listening on" not in line:
-            self.proc.kill()
-            raise AssertionError(f"no listening line: {line!r} {self.proc.stderr.read()!r}")  # type: ignore[union-attr]
-        self.url = line.split("listening on ", 1)[1].split()[0]
-        assert self.url.startswith("http://127.0.0.1:")
-        self.http = httpx.Client(base_url=self.url, timeout=10.0)
-        self.port = int(self.url.rsplit(":", 1)[1])
-
-    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 15.0) -> tuple[int, str]:
-        self.http.close()
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        try:
-            _, err = self.proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            _, err = self.proc.communicate()
-            raise
-        return self.proc.returncode, err
 
 
 @pytest.fixture

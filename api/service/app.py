@@ -8,7 +8,6 @@ and starts the planning workers; shutdown stops them in the reverse order.
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 from collections.abc import AsyncIterator
 from typing import Any
@@ -30,7 +29,6 @@ from api.service.robot import RobotBackend
 from api.service.routes import configurations, executions, plans, system
 from api.service.settings import ServiceSettings
 from api.service.store import Store
-from topology.document import configuration_json_schema
 from topology.errors import ModurError
 
 __all__ = ["create_app"]
@@ -74,6 +72,7 @@ def create_app(
         version="1",
         summary="Plan, simulate and execute MODUR reconfigurations.",
         lifespan=lifespan,
+        separate_input_output_schemas=False,  # one schema per model, as the files have
     )
     app.state.service = None
     app.state.startup_error = None
@@ -231,30 +230,5 @@ def _openapi(app: FastAPI, *, with_token: bool) -> dict[str, Any]:
     components["Problem"].pop("$defs", None)
     if not with_token:
         schema["components"].pop("securitySchemes", None)
-    _add_configuration_schema(schema)
     app.openapi_schema = schema
     return schema
-
-
-_CONFIG_REF = {"$ref": "#/components/schemas/Configuration"}
-
-
-def _add_configuration_schema(schema: dict[str, Any]) -> None:
-    """The configuration file's JSON Schema for the bodies that carry configurations."""
-    config = configuration_json_schema()
-    text = json.dumps(config).replace('"#/$defs/', '"#/components/schemas/')
-    config = json.loads(text)
-    components = schema["components"]["schemas"]
-    for name, sub in config.pop("$defs", {}).items():
-        components.setdefault(name, sub)
-    config.pop("$schema", None)
-    components["Configuration"] = config
-    paths = schema["paths"]
-    for path in ("/configurations", "/configurations/validate"):
-        body = paths[path]["post"]["requestBody"]["content"]["application/json"]
-        body["schema"] = _CONFIG_REF
-    request = components["PlanRequest"]["properties"]
-    for end in ("start", "goal"):
-        request[end]["anyOf"] = [_CONFIG_REF, {"type": "string", "minLength": 1}]
-    for name in ("ConfigurationPublic",):
-        components[name]["properties"]["configuration"] = _CONFIG_REF

@@ -18,12 +18,22 @@ from api.service.core import ConfigurationCheck, check_configuration
 from api.service.events import EventHub
 from api.service.executions import ExecutionManager
 from api.service.jobs import PlanningJobs
-from api.service.problems import ApiProblem
+from api.service.problems import ApiProblem, item
 from api.service.robot import RobotBackend
 from api.service.settings import ServiceSettings
 from api.service.store import Store
 
-__all__ = ["Authorized", "Lru", "Service", "ServiceDep", "get_service", "require_token"]
+__all__ = [
+    "EMPTY_BODY",
+    "Authorized",
+    "Lru",
+    "NoBody",
+    "Service",
+    "ServiceDep",
+    "get_service",
+    "no_body",
+    "require_token",
+]
 
 V = TypeVar("V")
 
@@ -110,3 +120,26 @@ async def require_token(
 
 
 Authorized = Depends(require_token)
+
+
+async def no_body(request: Request) -> None:
+    """Routes that take nothing (``/estop``, ``/cancel``, ``/abort``): the body, which
+    must still say ``Content-Type: application/json``, is empty or ``{}``."""
+    body = (await request.body()).strip()
+    if body and body.replace(b" ", b"") != b"{}":
+        raise ApiProblem(
+            "validation_error",
+            "this route takes no body: send {} or nothing",
+            errors=[item([], "expected {} or no body")],
+        )
+
+
+NoBody = Depends(no_body)
+#: The OpenAPI of a route that takes nothing: a JSON body, ``{}``.
+EMPTY_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "description": "nothing: {} (or no body), sent as application/json",
+        "content": {"application/json": {"schema": {"type": "object", "maxProperties": 0}}},
+    }
+}

@@ -11,7 +11,15 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, field_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    Strict,
+    WithJsonSchema,
+    field_validator,
+)
 
 from api.service.problems import Problem, ProblemItem
 from planner import ALL_MODULES, PLANNERS, PlanOptions
@@ -19,7 +27,9 @@ from topology.document import ConfigurationDocument
 from topology.plan import PlanDocument
 
 __all__ = [
+    "CONFIGURATION_REF",
     "CancelPublic",
+    "ConfigurationBody",
     "ConfigurationPublic",
     "ExecutionPublic",
     "ExecutionRequest",
@@ -48,7 +58,22 @@ def _configuration_or_id(value: Any) -> Any:
     return value
 
 
-ConfigurationRef = Annotated[dict[str, Any] | str, BeforeValidator(_configuration_or_id)]
+#: Where a request carries a configuration, its schema is the file format's
+#: (:class:`topology.document.ConfigurationDocument`); the document itself is checked
+#: by :func:`api.service.core.check_configuration`, which finds every problem at once
+#: (structure and geometry) rather than the first of its shape.
+CONFIGURATION_REF = {"$ref": "#/components/schemas/ConfigurationDocument"}
+ConfigurationBody = Annotated[dict[str, Any], WithJsonSchema(CONFIGURATION_REF)]
+ConfigurationRef = Annotated[
+    dict[str, Any] | str,
+    BeforeValidator(_configuration_or_id),
+    WithJsonSchema(
+        {
+            "anyOf": [CONFIGURATION_REF, {"type": "string", "minLength": 1, "maxLength": 64}],
+            "description": "a configuration document, or the id of a stored one",
+        }
+    ),
+]
 
 
 class _Request(BaseModel):

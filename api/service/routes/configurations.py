@@ -3,18 +3,26 @@
 from __future__ import annotations
 
 import asyncio
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Response, status
 
 from api.service.context import ServiceDep
 from api.service.problems import ApiProblem, not_found, summary
-from api.service.schemas import ConfigurationPublic, ValidationPublic
+from api.service.schemas import ConfigurationBody, ConfigurationPublic, ValidationPublic
 
 __all__ = ["router"]
 
 router = APIRouter(tags=["configurations"])
-ConfigurationBody = Body(description="a configuration document (the configuration file's JSON)")
+Document = Annotated[
+    ConfigurationBody, Body(description="a configuration document (the configuration file's JSON)")
+]
+
+# Any object is a candidate: the answer (200) says what is wrong with it and where.
+Candidate = Annotated[
+    dict[str, Any],
+    Body(description="a JSON object to check as a configuration document (ConfigurationDocument)"),
+]
 
 
 @router.post(
@@ -24,7 +32,7 @@ ConfigurationBody = Body(description="a configuration document (the configuratio
     responses={422: {"description": "invalid configuration: every problem with its place"}},
 )
 async def create_configuration(
-    service: ServiceDep, response: Response, document: dict[str, Any] = ConfigurationBody
+    service: ServiceDep, response: Response, document: Document
 ) -> ConfigurationPublic:
     """Store a valid configuration; answers its id (Location) and canonical key."""
     check = await service.check(document)
@@ -43,9 +51,7 @@ async def create_configuration(
 
 
 @router.post("/configurations/validate", response_model=ValidationPublic)
-async def validate_configuration(
-    service: ServiceDep, document: dict[str, Any] = ConfigurationBody
-) -> ValidationPublic:
+async def validate_configuration(service: ServiceDep, document: Candidate) -> ValidationPublic:
     """Check a configuration (structure and geometry) without storing it."""
     check = await service.check(document)
     return ValidationPublic(valid=check.valid, key=check.key, errors=check.errors)

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Header, Response, status
 from fastapi.responses import JSONResponse, StreamingResponse
 
-from api.service.context import Authorized, Service, ServiceDep
+from api.service.context import EMPTY_BODY, Authorized, NoBody, Service, ServiceDep
 from api.service.events import final_status, sse_stream
 from api.service.problems import ApiProblem, not_found
 from api.service.routes.plans import _SSE_HEADERS, SSE_RESPONSE, AfterQuery, _event_id
@@ -73,7 +73,8 @@ async def get_execution(execution_id: str, service: ServiceDep) -> Response:
 @router.post(
     "/executions/{execution_id}/abort",
     response_model=ExecutionPublic,
-    dependencies=[Authorized],
+    dependencies=[Authorized, NoBody],
+    openapi_extra=EMPTY_BODY,
     responses={
         **_AUTH,
         **_CONFLICT,
@@ -112,7 +113,13 @@ def execution_events(
     return StreamingResponse(stream, media_type="text/event-stream", headers=_SSE_HEADERS)
 
 
-@router.post("/estop", response_model=StopPublic, dependencies=[Authorized], responses=_AUTH)
+@router.post(
+    "/estop",
+    response_model=StopPublic,
+    dependencies=[Authorized, NoBody],
+    responses=_AUTH,
+    openapi_extra=EMPTY_BODY,
+)
 def emergency_stop(service: ServiceDep) -> StopPublic:
     """Every relay of every module off, and every running execution aborted."""
     stopped, failed, aborted = service.executions.estop()

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Header, Query, Response, status
 from fastapi.responses import HTMLResponse, JSONResponse, StreamingResponse
 
 from api.service import core
-from api.service.context import Service, ServiceDep
+from api.service.context import EMPTY_BODY, NoBody, Service, ServiceDep
 from api.service.events import final_status, sse_stream
 from api.service.problems import ApiProblem, ProblemItem, item, not_found, summary
 from api.service.schemas import CancelPublic, PlanPublic, PlanRequest, joint_states
@@ -92,7 +92,7 @@ async def create_plan(request: PlanRequest, service: ServiceDep) -> Response:
     return Response(view[1], status_code=202, media_type="application/json", headers=headers)
 
 
-def _goal_joint_state_problems(wanted: tuple[str, ...], goal: dict[str, Any]) -> list[ProblemItem]:
+def _goal_joint_state_problems(wanted: list[str], goal: dict[str, Any]) -> list[ProblemItem]:
     """Every id of ``goal_joint_states`` that is not a goal module (``"*"``: all)."""
     have = {m["id"] for m in goal.get("modules", [])}
     return [
@@ -121,6 +121,8 @@ async def get_plan(plan_id: str, service: ServiceDep) -> Response:
 @router.post(
     "/plans/{plan_id}/cancel",
     response_model=CancelPublic,
+    dependencies=[NoBody],
+    openapi_extra=EMPTY_BODY,
     responses={
         202: {"model": CancelPublic, "description": "cancel requested, still stopping"},
         **CONFLICT,
