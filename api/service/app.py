@@ -8,12 +8,14 @@ and starts the planning workers; shutdown stops them in the reverse order.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 from collections.abc import AsyncIterator
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request, Response
 from fastapi.openapi.utils import get_openapi
+from starlette.routing import Route
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api.service import core
@@ -21,6 +23,7 @@ from api.service.context import Service
 from api.service.domain import PROJECT_PLANNER, Planner, RobotFactory
 from api.service.events import EventHub
 from api.service.executions import ExecutionManager
+from api.service.group_commit import PlanWriter
 from api.service.guard import RequestGuard
 from api.service.idempotency import IdempotencyMiddleware
 from api.service.jobs import PlanningJobs
@@ -83,7 +86,27 @@ def create_app(
     app.add_middleware(RequestGuard, allowed_hosts=settings.host_allowlist())
     app.add_middleware(_StartupMessages, state=app.state)
     app.openapi = lambda: _openapi(app, with_token=settings.token is not None)  # type: ignore[method-assign]
+    _serve_openapi_as_bytes(app)
     return app
+
+
+def _serve_openapi_as_bytes(app: FastAPI) -> None:
+    """``/openapi.json`` answered from its JSON text, encoded once (FastAPI's own route
+    encodes the whole document on every request)."""
+    encoded: list[bytes] = []
+
+    async def openapi_json(request: Request) -> Response:
+        if not encoded:
+            encoded.append(json.dumps(app.openapi(), separators=(",", ":")).encode())
+        return Response(encoded[0], media_type="application/json")
+
+    path = app.openapi_url or "/openapi.json"
+    app.router.routes[:] = [
+        Route(path, openapi_json, include_in_schema=False)
+        if getattr(route, "path", None) == path
+        else route
+        for route in app.router.routes
+    ]
 
 
 class _StartupMessages:
@@ -167,12 +190,13 @@ def _start_parts(
         warm_up=planner.warm_up,
     )
     jobs.start()
-    return Service(settings, store, hub, jobs, manager, robot)
+    return Service(settings, store, hub, jobs, manager, robot, PlanWriter(store))
 
 
 def _stop(service: Service) -> None:
     service.hub.close()
-    for step in (service.executions.stop, service.jobs.stop, service.robot.close):
+    steps = (service.plan_writer.close, service.executions.stop, service.jobs.stop)
+    for step in (*steps, service.robot.close):
         try:
             step()
         except Exception:

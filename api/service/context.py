@@ -17,6 +17,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from api.service.core import ConfigurationCheck, check_configuration
 from api.service.events import EventHub
 from api.service.executions import ExecutionManager
+from api.service.group_commit import PlanWriter
 from api.service.jobs import PlanningJobs
 from api.service.problems import ApiProblem, item
 from api.service.robot import RobotBackend
@@ -72,6 +73,7 @@ class Service:
     jobs: PlanningJobs
     executions: ExecutionManager
     robot: RobotBackend
+    plan_writer: PlanWriter
     finished_plans: Lru[bytes] = field(default_factory=Lru)
     finished_executions: Lru[bytes] = field(default_factory=Lru)
     checks: Lru[ConfigurationCheck] = field(default_factory=Lru)

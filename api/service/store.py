@@ -72,16 +72,23 @@ class Store(StoreViews):
 
     # --------------------------------------------------------------- plans
     def create_plan(self, request: dict[str, Any]) -> str:
-        plan_id = new_id("plan")
+        return self.create_plans([request])[0]
+
+    def create_plans(self, requests: list[dict[str, Any]]) -> list[str]:
+        """Queue plan requests in one transaction (one disk sync for all); their ids."""
+        ids = [new_id("plan") for _ in requests]
+        texts = [_dumps(request) for request in requests]
         now = time.time()
         with self._tx() as c:
-            c.execute(
-                "INSERT INTO plans (id, status, request, created_at, updated_at) "
-                "VALUES (?, 'queued', ?, ?, ?)",
-                (plan_id, _dumps(request), now, now),
-            )
-            self._event(c, f"plan:{plan_id}", "status", {"status": "queued"})
-        return plan_id
+            for i, (plan_id, text) in enumerate(zip(ids, texts, strict=True)):
+                at = now + i * 1e-6  # the queue's order is the order of arrival
+                c.execute(
+                    "INSERT INTO plans (id, status, request, created_at, updated_at) "
+                    "VALUES (?, 'queued', ?, ?, ?)",
+                    (plan_id, text, at, at),
+                )
+                self._event(c, f"plan:{plan_id}", "status", {"status": "queued"})
+        return ids
 
     def get_plan(self, plan_id: str, *, with_request: bool = False) -> dict[str, Any] | None:
         cols = "id, status, plan, error, stats, attempts, cancel_requested, created_at, "

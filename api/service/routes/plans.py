@@ -84,7 +84,7 @@ async def create_plan(request: PlanRequest, service: ServiceDep) -> Response:
     wanted = joint_states(request.goal_joint_states)  # in the library's spelling
     options.update(time_limit_s=limit, goal_joint_states=list(wanted))
     stored = {"start": start, "goal": goal, "options": options}
-    plan_id = await asyncio.to_thread(service.store.create_plan, stored)
+    plan_id = await service.plan_writer.create(stored)  # committed with its neighbours
     service.jobs.wake()
     view = service.store.plan_view_json(plan_id)
     assert view is not None

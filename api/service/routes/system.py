@@ -49,11 +49,11 @@ async def get_robot(service: ServiceDep) -> Response:
 
 
 @router.get("/health", response_model=HealthPublic)
-async def health(service: ServiceDep) -> HealthPublic:
+async def health(service: ServiceDep) -> Response:
     """Liveness and a summary: modules served, planning workers and queue."""
     running = service.jobs.running()
     queued = service.store.count_queued()
-    return HealthPublic(
+    body = HealthPublic(
         status="ok",
         version=_version(),
         schema_version=service.store.schema_version(),
@@ -66,3 +66,4 @@ async def health(service: ServiceDep) -> HealthPublic:
         },
         problems=[],
     )
+    return Response(body.model_dump_json(), media_type="application/json")
