@@ -114,3 +114,23 @@ def test_topology_differences_name_the_connection() -> None:
     moved["connections"][2]["deflection_deg"] = 90
     [diff] = core.topology_differences(start, moved)
     assert "M_P.A - M_R.A" in diff.detail and diff.pointer == "#/start/connections/2/deflection_deg"
+
+
+def test_one_set_of_plan_defaults() -> None:
+    """The library's PlanOptions, ``modur plan`` and POST /plans plan alike by default."""
+    from api.cli.main import build_parser
+    from api.service.schemas import PlanRequest, joint_states, plan_options
+    from planner import PlanOptions
+
+    library = PlanOptions()
+    request = PlanRequest(start="cfg_a", goal="cfg_b")
+    options = request.model_dump(exclude={"start", "goal"})
+    options["time_limit_s"] = ServiceSettings().default_time_limit_s
+    assert plan_options(options) == library
+    args = build_parser().parse_args(["plan", "s.json", "g.json", "-o", "p.json"])
+    given = [args.planner, args.ompl_planner, args.time_limit, args.seed, args.max_expansions]
+    assert given == [None] * 5  # nothing of its own: PlanOptions' defaults
+    # every spelling of "all goal modules" and of "none" means the same
+    for spelling in (None, "all", ["*"], ["M_C", "*"]):
+        assert joint_states(spelling) == ("*",)
+    assert joint_states("none") == joint_states([]) == ()

@@ -31,39 +31,35 @@ def register(sub: Any) -> None:
     parser.add_argument("start", metavar="START", help="the start configuration (JSON)")
     parser.add_argument("goal", metavar="GOAL", help="the goal configuration (JSON)")
     parser.add_argument("-o", "--output", metavar="PLAN", required=True, help="plan file to write")
+    # Every default is planner.PlanOptions' (resolved when planning, so that building
+    # the command line does not load the planner): the library, this command and the
+    # service's POST /plans share one set.
     parser.add_argument(
         "--planner",
         choices=("astar", "bfs"),
-        default="astar",
         help="search: A* (default) or breadth-first",
     )
     parser.add_argument(
         "--ompl-planner",
-        default="RRTConnect",
         metavar="NAME",
         help="OMPL planner of every motion, e.g. RRTConnect (default), RRT, KPIECE1, BITstar",
     )
-    parser.add_argument(
-        "--time-limit", type=float, default=60.0, metavar="S", help="seconds (default %(default)g)"
-    )
-    parser.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    parser.add_argument("--time-limit", type=float, metavar="S", help="seconds (default 60)")
+    parser.add_argument("--seed", type=int, metavar="N", help="random seed (default 0)")
     parser.add_argument(
         "--max-expansions",
         type=int,
-        default=1000,
         metavar="N",
-        help="search nodes to expand at most (default %(default)s)",
+        help="search nodes to expand at most (default 1000)",
     )
     parser.add_argument(
         "--match",
         choices=("renaming", "exact"),
-        default="renaming",
         help="match the goal up to renaming modules (default) or by module id",
     )
     parser.add_argument(
         "--goal-joints",
         metavar="none|all|ID,...",
-        default="none",
         help="goal modules whose joint states (from GOAL) the plan must also reach: none "
         "(default: the topology alone), all, or a comma-separated list of goal module ids",
     )
@@ -93,15 +89,16 @@ def run(args: argparse.Namespace) -> int:
 
     start = read_configuration(args.start, what="start")
     goal = read_configuration(args.goal, what="goal")
-    options = PlanOptions(
-        planner=args.planner,
-        ompl_planner=args.ompl_planner,
-        time_limit_s=args.time_limit,
-        seed=args.seed,
-        max_expansions=args.max_expansions,
-        match=args.match,
-        goal_joint_states=goal_joints_arg(args.goal_joints) or (),
-    )
+    given = {
+        "planner": args.planner,
+        "ompl_planner": args.ompl_planner,
+        "time_limit_s": args.time_limit,
+        "seed": args.seed,
+        "max_expansions": args.max_expansions,
+        "match": args.match,
+        "goal_joint_states": goal_joints_arg(args.goal_joints),
+    }
+    options = PlanOptions(**{name: value for name, value in given.items() if value is not None})
     document = plan(start, goal, options)
     text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"
     try:

@@ -50,7 +50,10 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--workers", type=int, default=1, help="planning processes (%(default)s)")
     p.add_argument(
-        "--time-limit", type=float, default=60.0, metavar="S", help="default planning limit"
+        "--time-limit",
+        type=float,
+        metavar="S",
+        help="a plan request's time limit when it names none (default: the planner's, 60)",
     )
     p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
     p.set_defaults(func=run)
@@ -95,8 +98,8 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         sim_modules=parse_module_list(args.sim) if args.sim else (),
         hardware=parse_ports(args.ports) if args.ports else {},
         workers=args.workers,
-        default_time_limit_s=args.time_limit,
-        max_time_limit_s=max(3600.0, args.time_limit),
+        **({} if args.time_limit is None else {"default_time_limit_s": args.time_limit}),
+        max_time_limit_s=max(3600.0, args.time_limit or 0.0),
         allowed_hosts=tuple(args.allowed_host),
     ).check()
 

@@ -77,7 +77,8 @@ class ServiceSettings:
         hardware: module id -> serial port of a real device.
         workers: planning processes (at least 1).
         default_time_limit_s, max_time_limit_s: a plan request's time limit when it
-            names none, and the largest it may name.
+            names none (``planner.PlanOptions``' default unless set), and the largest
+            it may name.
         max_attempts: how often a plan interrupted by a restart is run before it is
             marked failed.
         start_tolerance_deg: how far a measured SLG angle may be from the plan's start
