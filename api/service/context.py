@@ -77,6 +77,7 @@ class Service:
     finished_plans: Lru[bytes] = field(default_factory=Lru)
     finished_executions: Lru[bytes] = field(default_factory=Lru)
     checks: Lru[ConfigurationCheck] = field(default_factory=Lru)
+    robot_body: tuple[tuple[float, int], bytes] | None = None  # GET /robot's, and its key
 
     async def check(self, document: Any) -> ConfigurationCheck:
         """:func:`api.service.core.check_configuration`, off the event loop, once per

@@ -79,6 +79,9 @@ class ExecutionManager:
         self._threads: dict[str, threading.Thread] = {}
         self._stopping = False
         self._read_lock = threading.Lock()  # one reading of the devices at a time
+        #: Counts changes to what GET /robot shows besides the readings (the robot's
+        #: topology and angles in the store, executions started and ended).
+        self.version = 0
         self._latest: tuple[float, dict[str, ModuleReading]] | None = None
 
     # ------------------------------------------------------------- recovery
@@ -106,7 +109,7 @@ class ExecutionManager:
             and self._robot.kind == "simulated"
             and self._store.robot_value(ROBOT_CONFIGURATION) is None
         ):
-            self._store.set_robot_value(ROBOT_CONFIGURATION, example)
+            self._set_robot_value(ROBOT_CONFIGURATION, example)
         self.remember_measured()
         return interrupted
 
@@ -121,6 +124,15 @@ class ExecutionManager:
         with self._read_lock:
             fresh = self.fresh_readings()
             return fresh if fresh is not None else self._measure()
+
+    def _set_robot_value(self, name: str, value: Any) -> None:
+        self._store.set_robot_value(name, value)
+        self.version += 1
+
+    def state_key(self) -> tuple[float, int] | None:
+        """What GET /robot's answer depends on: the latest reading and :attr:`version`."""
+        latest = self._latest
+        return None if latest is None else (latest[0], self.version)
 
     def fresh_readings(self) -> dict[str, ModuleReading] | None:
         """The latest reading when it is at most :data:`READING_MAX_AGE_S` old."""
@@ -138,7 +150,7 @@ class ExecutionManager:
             if reading.ok and reading.slg_deg is not None:
                 known[module_id] = list(reading.slg_deg)
         if known != stored:  # a write is a disk sync: only when something moved
-            self._store.set_robot_value(ROBOT_SLG, known)
+            self._set_robot_value(ROBOT_SLG, known)
         return readings
 
     # ---------------------------------------------------------------- start
@@ -178,6 +190,7 @@ class ExecutionManager:
             execution_id = self._store.create_execution(plan_id, modules, len(plan["steps"]))
             for m in modules:
                 self._busy[m] = execution_id
+            self.version += 1
             self._abort[execution_id] = threading.Event()
             thread = threading.Thread(
                 target=self._run, args=(execution_id, plan), name=f"modur-{execution_id}"
@@ -222,7 +235,7 @@ class ExecutionManager:
                 self._store.set_execution_status(execution_id, "aborted")
                 return
             self._hub.notify(topic)
-            self._store.set_robot_value(ROBOT_CONFIGURATION, plan["start"])
+            self._set_robot_value(ROBOT_CONFIGURATION, plan["start"])
 
             def on_step(entry: dict[str, Any]) -> None:
                 self._store.journal_append(execution_id, entry)
@@ -253,6 +266,7 @@ class ExecutionManager:
             with self._lock:
                 for m in [m for m, e in self._busy.items() if e == execution_id]:
                     del self._busy[m]
+                self.version += 1
                 self._abort.pop(execution_id, None)
                 self._threads.pop(execution_id, None)
         try:
@@ -271,13 +285,11 @@ class ExecutionManager:
             for module_id, angles in measured.items():
                 if all(a is not None for a in angles):
                     known[module_id] = angles
-            self._store.set_robot_value(ROBOT_SLG, known)
+            self._set_robot_value(ROBOT_SLG, known)
         if entry.get("event") in ("connected", "released"):
             config = self._store.robot_value(ROBOT_CONFIGURATION)
             if config is not None:
-                self._store.set_robot_value(
-                    ROBOT_CONFIGURATION, core.apply_changes(config, [entry])
-                )
+                self._set_robot_value(ROBOT_CONFIGURATION, core.apply_changes(config, [entry]))
 
     # ---------------------------------------------------------------- abort
     def abort(self, execution_id: str) -> str:

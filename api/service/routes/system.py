@@ -29,10 +29,15 @@ def _version() -> str:
 async def get_robot(service: ServiceDep) -> Response:
     """The robot now: SLG angles the devices measured at most 0.25 s ago, topology from
     the execution journal."""
-    readings = service.executions.fresh_readings()
+    manager = service.executions
+    readings = manager.fresh_readings()
     if readings is None:  # reading the devices is I/O: off the event loop
-        readings = await asyncio.to_thread(service.executions.readings)
-    config = service.executions.robot_configuration(readings)
+        readings = await asyncio.to_thread(manager.readings)
+    key = manager.state_key()
+    cached = service.robot_body
+    if cached is not None and cached[0] == key:
+        return Response(cached[1], media_type="application/json")
+    config = manager.robot_configuration(readings)
     body = {  # RobotPublic's shape; the configuration is a checked document already
         "modules": {
             m: ModuleReadingPublic(
@@ -45,7 +50,10 @@ async def get_robot(service: ServiceDep) -> Response:
         "last_execution": service.store.last_execution_id(),
         "busy_modules": service.executions.busy_modules(),
     }
-    return Response(json.dumps(body, allow_nan=False), media_type="application/json")
+    encoded = json.dumps(body, allow_nan=False).encode()
+    if key is not None:
+        service.robot_body = (key, encoded)
+    return Response(encoded, media_type="application/json")
 
 
 @router.get("/health", response_model=HealthPublic)
