@@ -6,6 +6,7 @@ execution, then a restart on the same database file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import select
 import signal
@@ -274,13 +275,24 @@ def _send_chunked(port: int, total_bytes: int) -> tuple[bytes, int, float]:
             sent += len(chunk)
             if not passed_at and sent > 4 * 1024 * 1024:
                 passed_at = time.monotonic()
-        sock.settimeout(30)
-        answer = sock.recv(65536)
-    except (BrokenPipeError, ConnectionResetError):
-        answer = answer or sock.recv(65536)
+        seconds = time.monotonic() - passed_at
+        answer = _read_answer(sock)
+    except (BrokenPipeError, ConnectionResetError):  # the server closed as it answered
+        seconds = time.monotonic() - passed_at
+        answer = _read_answer(sock)
     finally:
         sock.close()
-    return answer, sent, time.monotonic() - passed_at
+    return answer, sent, seconds
+
+
+def _read_answer(sock: socket.socket) -> bytes:
+    """Everything the server sends until it closes the connection."""
+    sock.settimeout(30)
+    answer = b""
+    with contextlib.suppress(ConnectionResetError):
+        while chunk := sock.recv(65536):
+            answer += chunk
+    return answer
 
 
 def test_an_oversize_chunked_body_is_refused_as_it_arrives(
