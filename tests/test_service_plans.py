@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import threading
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
@@ -276,3 +278,26 @@ def test_health(client: TestClient) -> None:
     body = client.get("/health").json()
     assert body["status"] == "ok" and body["robot"] == "simulated"
     assert body["modules"] == ["M_C", "M_P", "M_R"] and body["planning"]["workers"] == 1
+
+
+def test_plans_posted_together_are_each_stored(client: TestClient) -> None:
+    """Concurrent POSTs share a transaction; each is answered with its own stored plan."""
+    answers: dict[int, Any] = {}
+
+    def post(seed: int) -> None:
+        answers[seed] = client.post("/plans", json=plan_request(seed=seed, max_expansions=1))
+
+    threads = [threading.Thread(target=post, args=(100 + k,)) for k in range(16)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert all(r.status_code == 202 for r in answers.values())
+    ids = {seed: r.json()["id"] for seed, r in answers.items()}
+    assert len(set(ids.values())) == 16
+    store = client.app.state.service.store  # type: ignore[attr-defined]
+    for seed, plan_id in ids.items():
+        stored = store.get_plan(plan_id, with_request=True)
+        assert stored is not None and stored["request"]["options"]["seed"] == seed
+    for plan_id in ids.values():
+        assert wait_final(client, f"/plans/{plan_id}")["status"] == "succeeded"

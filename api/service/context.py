@@ -37,6 +37,9 @@ __all__ = [
 ]
 
 V = TypeVar("V")
+#: A configuration document longer than this (as JSON) is checked every time: the
+#: cache of checks holds at most 256 documents of at most this size.
+MAX_CACHED_DOCUMENT_CHARS = 32_768
 
 
 class Lru(Generic[V]):
@@ -76,7 +79,7 @@ class Service:
     plan_writer: PlanWriter
     finished_plans: Lru[bytes] = field(default_factory=Lru)
     finished_executions: Lru[bytes] = field(default_factory=Lru)
-    checks: Lru[ConfigurationCheck] = field(default_factory=Lru)
+    checks: Lru[ConfigurationCheck] = field(default_factory=lambda: Lru(256))
     robot_body: tuple[tuple[float, int], bytes] | None = None  # GET /robot's, and its key
 
     async def check(self, document: Any) -> ConfigurationCheck:
@@ -87,7 +90,8 @@ class Service:
         check = self.checks.get(key)
         if check is None:
             check = await asyncio.to_thread(check_configuration, document)
-            self.checks.put(key, check)
+            if len(text) <= MAX_CACHED_DOCUMENT_CHARS:  # the cache stays small
+                self.checks.put(key, check)
         return check
 
 
