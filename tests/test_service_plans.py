@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import json
+import threading
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
 
 from tests.service_doubles import SEED_BUG, SEED_CRASH, SEED_NO_PLAN, paper_start
-from tests.service_fixtures import plan_request, service_client, wait_final, wait_status
+from tests.service_fixtures import (
+    JSON,
+    plan_request,
+    service_client,
+    wait_final,
+    wait_status,
+)
 
 PROBLEM = "application/problem+json"
 
@@ -145,29 +153,31 @@ def test_invalid_problem_is_a_failed_plan(client: TestClient) -> None:
 def test_cancel_stops_a_running_planner(client: TestClient) -> None:
     location = client.post("/plans", json=plan_request(max_expansions=100_000)).headers["location"]
     wait_status(client, location, "running")
-    r = client.post(location + "/cancel")
+    r = client.post(location + "/cancel", headers=JSON)
     assert r.status_code in (200, 202) and r.json()["cancel_requested"] is True
     done = wait_final(client, location, timeout_s=5.0)
     assert done["status"] == "cancelled"
     assert done["stats"]["nodes_expanded"] < 100_000
-    assert client.post(location + "/cancel").status_code == 200  # cancelling again is fine
+    assert (
+        client.post(location + "/cancel", headers=JSON).status_code == 200
+    )  # cancelling again is fine
 
 
 def test_cancel_of_a_queued_plan_is_immediate(client: TestClient) -> None:
     blocker = client.post("/plans", json=plan_request(max_expansions=100_000)).headers["location"]
     wait_status(client, blocker, "running")
     queued = client.post("/plans", json=plan_request()).headers["location"]
-    r = client.post(queued + "/cancel")
+    r = client.post(queued + "/cancel", headers=JSON)
     assert r.status_code == 200 and r.json()["status"] == "cancelled"
     assert client.get(queued).json()["status"] == "cancelled"
-    client.post(blocker + "/cancel")
+    client.post(blocker + "/cancel", headers=JSON)
     assert wait_final(client, blocker)["status"] == "cancelled"
 
 
 def test_cancel_of_a_finished_plan_is_409(client: TestClient) -> None:
     location = client.post("/plans", json=plan_request()).headers["location"]
     wait_final(client, location)
-    _problem(client.post(location + "/cancel"), 409, "plan_finished")
+    _problem(client.post(location + "/cancel", headers=JSON), 409, "plan_finished")
 
 
 def test_time_limit_stops_the_planner(client: TestClient) -> None:
@@ -268,3 +278,26 @@ def test_health(client: TestClient) -> None:
     body = client.get("/health").json()
     assert body["status"] == "ok" and body["robot"] == "simulated"
     assert body["modules"] == ["M_C", "M_P", "M_R"] and body["planning"]["workers"] == 1
+
+
+def test_plans_posted_together_are_each_stored(client: TestClient) -> None:
+    """Concurrent POSTs share a transaction; each is answered with its own stored plan."""
+    answers: dict[int, Any] = {}
+
+    def post(seed: int) -> None:
+        answers[seed] = client.post("/plans", json=plan_request(seed=seed, max_expansions=1))
+
+    threads = [threading.Thread(target=post, args=(100 + k,)) for k in range(16)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert all(r.status_code == 202 for r in answers.values())
+    ids = {seed: r.json()["id"] for seed, r in answers.items()}
+    assert len(set(ids.values())) == 16
+    store = client.app.state.service.store  # type: ignore[attr-defined]
+    for seed, plan_id in ids.items():
+        stored = store.get_plan(plan_id, with_request=True)
+        assert stored is not None and stored["request"]["options"]["seed"] == seed
+    for plan_id in ids.values():  # leave the queue empty for the next test
+        client.post(f"/plans/{plan_id}/cancel", headers=JSON)

@@ -6,9 +6,11 @@ execution, then a restart on the same database file.
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
+import select
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -22,44 +24,11 @@ import pytest
 
 from api.cli.main import main as modur_main
 from tests.service_doubles import paper_start
-from tests.service_fixtures import moved_goal, wait_final, wait_status
+from tests.service_fixtures import JSON, moved_goal, wait_final, wait_status
+from tests.service_server import Server
 
 ROOT = Path(__file__).resolve().parent.parent
 TOKEN = "process-token-42"
-
-
-class Server:
-    """``python -m tests.service_server`` (the service with the trivial planner)."""
-
-    def __init__(self, db: Path, *args: str, env: dict[str, str] | None = None) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "tests.service_server", "--db", str(db), "--port", "0", *args],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env={**os.environ, **(env or {})},
-        )
-        assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()
-        if "listening on" not in line:
-            self.proc.kill()
-            raise AssertionError(f"no listening line: {line!r} {self.proc.stderr.read()!r}")  # type: ignore[union-attr]
-        self.url = line.split("listening on ", 1)[1].split()[0]
-        assert self.url.startswith("http://127.0.0.1:")
-        self.http = httpx.Client(base_url=self.url, timeout=10.0)
-
-    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 15.0) -> tuple[int, str]:
-        self.http.close()
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        try:
-            _, err = self.proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            _, err = self.proc.communicate()
-            raise
-        return self.proc.returncode, err
 
 
 @pytest.fixture
@@ -79,8 +48,8 @@ def test_serves_plans_and_events_and_stops_cleanly(tmp_path: Path, servers: list
     server = Server(tmp_path / "db.sqlite3", env={"MODUR_TOKEN": TOKEN})
     servers.append(server)
     assert server.http.get("/health").json()["status"] == "ok"
-    assert server.http.post("/estop").status_code == 401  # the token guards the robot
-    r = server.http.post("/estop", headers={"Authorization": f"Bearer {TOKEN}"})
+    assert server.http.post("/estop", headers=JSON).status_code == 401  # the token guards the robot
+    r = server.http.post("/estop", headers={"Authorization": f"Bearer {TOKEN}", **JSON})
     assert r.status_code == 200 and r.json()["failed"] == {}
     r = _plan(server.http, max_expansions=30)
     assert r.status_code == 202
@@ -141,7 +110,7 @@ def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]
     first = Server(db, "--token-file", str(_token_file(tmp_path)))
     servers.append(first)
     http = first.http
-    auth = {"Authorization": f"Bearer {TOKEN}"}
+    auth = {"Authorization": f"Bearer {TOKEN}", **JSON}
     config = http.post("/configurations", json=paper_start()).json()["id"]
     two_steps = wait_final(
         http,
@@ -199,7 +168,7 @@ def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]
     assert max(abs(a - b) for a, b in zip(back, measured, strict=True)) < 12.0
     assert robot["configuration"] is not None
     # the long plan runs again and can still be cancelled; the queue moves on
-    http.post(long_plan + "/cancel")
+    http.post(long_plan + "/cancel", headers=JSON)
     assert wait_final(http, long_plan)["status"] == "cancelled"
     assert wait_final(http, queued)["status"] == "succeeded"
     assert wait_final(http, f"/plans/{keyed.json()['id']}")["status"] == "succeeded"
@@ -210,6 +179,7 @@ def test_kill_9_loses_nothing_acknowledged(tmp_path: Path, servers: list[Server]
 def _token_file(tmp_path: Path) -> Path:
     path = tmp_path / "token"
     path.write_text(TOKEN + "\n")
+    path.chmod(0o600)
     return path
 
 
@@ -235,7 +205,7 @@ def test_serves_real_ports(tmp_path: Path, servers: list[Server]) -> None:
         assert robot["configuration"] is None and robot["topology_source"] == "unknown"
         for reading in robot["modules"].values():
             assert reading["ok"] and all(abs(a - 109.47) < 3.0 for a in reading["slg_deg"])
-        stop = server.http.post("/estop").json()
+        stop = server.http.post("/estop", headers=JSON).json()
         assert stop["stopped"] == ["h1", "h2"] and stop["failed"] == {}
         code, err = server.stop(signal.SIGTERM)
         assert code == 0, err
@@ -275,3 +245,67 @@ def test_serve_flags_are_checked(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert "--sim: item 2" in capsys.readouterr().err
     assert modur_main(["serve", "--token-file", str(tmp_path / "none")]) == 2
     assert "--token-file" in capsys.readouterr().err
+
+
+def _rss_kib(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise AssertionError("no VmRSS")
+
+
+def _send_chunked(port: int, total_bytes: int) -> tuple[bytes, int, float]:
+    """POST /plans with a chunked body of ``total_bytes``, reading the answer as soon as
+    it comes: (the answer, bytes sent by then, seconds from passing 4 MiB to it)."""
+    sock = socket.create_connection(("127.0.0.1", port), timeout=30)
+    head = (
+        "POST /plans HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+        "Transfer-Encoding: chunked\r\n\r\n"
+    )
+    sock.sendall(head.encode())
+    chunk = b"x" * 65536
+    frame = f"{len(chunk):x}\r\n".encode() + chunk + b"\r\n"
+    sent, passed_at, answer = 0, 0.0, b""
+    try:
+        while sent < total_bytes:
+            readable, _, _ = select.select([sock], [], [], 0)
+            if readable:
+                break
+            sock.sendall(frame)
+            sent += len(chunk)
+            if not passed_at and sent > 4 * 1024 * 1024:
+                passed_at = time.monotonic()
+        seconds = time.monotonic() - passed_at
+        answer = _read_answer(sock)
+    except (BrokenPipeError, ConnectionResetError):  # the server closed as it answered
+        seconds = time.monotonic() - passed_at
+        answer = _read_answer(sock)
+    finally:
+        sock.close()
+    return answer, sent, seconds
+
+
+def _read_answer(sock: socket.socket) -> bytes:
+    """Everything the server sends until it closes the connection."""
+    sock.settimeout(30)
+    answer = b""
+    with contextlib.suppress(ConnectionResetError):
+        while chunk := sock.recv(65536):
+            answer += chunk
+    return answer
+
+
+def test_an_oversize_chunked_body_is_refused_as_it_arrives(
+    tmp_path: Path, servers: list[Server]
+) -> None:
+    server = Server(tmp_path / "db.sqlite3")
+    servers.append(server)
+    before = _rss_kib(server.proc.pid)
+    answer, sent, seconds = _send_chunked(server.port, 200 * 1024 * 1024)
+    assert answer.startswith(b"HTTP/1.1 413"), answer[:200]
+    assert b'"code":"payload_too_large"' in answer
+    assert sent < 64 * 1024 * 1024  # refused long before the client was done
+    # within 1 s on an idle machine; the margin is for a loaded one
+    assert seconds < 10.0, seconds
+    assert _rss_kib(server.proc.pid) - before < 10 * 1024  # the body was never held
+    assert server.http.get("/health").status_code == 200  # and the service goes on

@@ -10,17 +10,21 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request, Response
 from fastapi.openapi.utils import get_openapi
+from starlette.routing import Route
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from api.service import core
 from api.service.context import Service
-from api.service.domain import Domain, default_domain
+from api.service.domain import PROJECT_PLANNER, Planner, RobotFactory
 from api.service.events import EventHub
 from api.service.executions import ExecutionManager
+from api.service.group_commit import PlanWriter
+from api.service.guard import RequestGuard
 from api.service.idempotency import IdempotencyMiddleware
 from api.service.jobs import PlanningJobs
 from api.service.problems import Problem, ProblemItem, install_problem_handlers
@@ -28,25 +32,24 @@ from api.service.robot import RobotBackend
 from api.service.routes import configurations, executions, plans, system
 from api.service.settings import ServiceSettings
 from api.service.store import Store
-from topology.document import configuration_json_schema
 from topology.errors import ModurError
 
-__all__ = ["RobotFactory", "create_app"]
+__all__ = ["create_app"]
 
 _log = logging.getLogger("modur.service")
-RobotFactory = Callable[[ServiceSettings, Store, Domain], RobotBackend]
 
 
 def create_app(
     settings: ServiceSettings,
     *,
-    domain: Domain | None = None,
-    robot_factory: RobotFactory | None = None,
+    planner: Planner = PROJECT_PLANNER,
+    robot: RobotFactory | None = None,
 ) -> FastAPI:
     """The service for ``settings`` (checked here: beyond loopback needs a token).
 
-    ``domain`` and ``robot_factory`` default to the project's planner, simulator and
-    hardware bridge (simulated modules unless hardware ports are named).
+    ``planner`` is what the planning workers run (the project's planner by default);
+    ``robot`` builds the robot at start-up (by default the hardware bridge's: simulated
+    modules unless hardware ports are named).
 
     Raises:
         InputError: unusable settings.
@@ -56,7 +59,7 @@ def create_app(
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         try:
-            service = _start(settings, domain or default_domain(), robot_factory)
+            service = _start(settings, planner, robot)
         except (ModurError, OSError) as exc:
             app.state.startup_error = exc  # reported in one line, not as a traceback
             raise
@@ -72,6 +75,7 @@ def create_app(
         version="1",
         summary="Plan, simulate and execute MODUR reconfigurations.",
         lifespan=lifespan,
+        separate_input_output_schemas=False,  # one schema per model, as the files have
     )
     app.state.service = None
     app.state.startup_error = None
@@ -79,9 +83,30 @@ def create_app(
     for module in (configurations, plans, executions, system):
         app.include_router(module.router)
     app.add_middleware(IdempotencyMiddleware, store=lambda: _store_of(app))
+    app.add_middleware(RequestGuard, allowed_hosts=settings.host_allowlist())
     app.add_middleware(_StartupMessages, state=app.state)
-    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
+    app.openapi = lambda: _openapi(app, with_token=settings.token is not None)  # type: ignore[method-assign]
+    _serve_openapi_as_bytes(app)
     return app
+
+
+def _serve_openapi_as_bytes(app: FastAPI) -> None:
+    """``/openapi.json`` answered from its JSON text, encoded once (FastAPI's own route
+    encodes the whole document on every request)."""
+    encoded: list[bytes] = []
+
+    async def openapi_json(request: Request) -> Response:
+        if not encoded:
+            encoded.append(json.dumps(app.openapi(), separators=(",", ":")).encode())
+        return Response(encoded[0], media_type="application/json")
+
+    path = app.openapi_url or "/openapi.json"
+    app.router.routes[:] = [
+        Route(path, openapi_json, include_in_schema=False)
+        if getattr(route, "path", None) == path
+        else route
+        for route in app.router.routes
+    ]
 
 
 class _StartupMessages:
@@ -112,19 +137,17 @@ def _store_of(app: FastAPI) -> Store | None:
     return None if service is None else service.store
 
 
-def _start(
-    settings: ServiceSettings, domain: Domain, robot_factory: RobotFactory | None
-) -> Service:
+def _start(settings: ServiceSettings, planner: Planner, robot: RobotFactory | None) -> Service:
     store = Store(settings.db_path)
     try:
-        return _start_on(store, settings, domain, robot_factory)
+        return _start_on(store, settings, planner, robot)
     except BaseException:
         store.close()
         raise
 
 
 def _start_on(
-    store: Store, settings: ServiceSettings, domain: Domain, robot_factory: RobotFactory | None
+    store: Store, settings: ServiceSettings, planner: Planner, robot_factory: RobotFactory | None
 ) -> Service:
     hub = EventHub()
     store.idempotency_clear_pending()
@@ -135,21 +158,25 @@ def _start_on(
         from api.service.bridge_robot import robot_from_settings
 
         robot_factory = robot_from_settings
-    robot = robot_factory(settings, store, domain)
+    robot = robot_factory(settings, store)
     try:
-        return _start_parts(store, hub, settings, domain, robot)
+        return _start_parts(store, hub, settings, planner, robot)
     except BaseException:
         robot.close()
         raise
 
 
 def _start_parts(
-    store: Store, hub: EventHub, settings: ServiceSettings, domain: Domain, robot: RobotBackend
+    store: Store, hub: EventHub, settings: ServiceSettings, planner: Planner, robot: RobotBackend
 ) -> Service:
-    if domain.example_start is not None:
-        domain.check_configuration(domain.example_start())  # loads the kinematics' code
+    example = core.example_start()
+    core.check_configuration(example)  # loads the kinematics' code before the first request
     manager = ExecutionManager(
-        store, hub, robot, domain, start_tolerance_deg=settings.start_tolerance_deg
+        store,
+        hub,
+        robot,
+        start_tolerance_deg=settings.start_tolerance_deg,
+        example_start=example,
     )
     interrupted = manager.recover()
     if interrupted:
@@ -157,18 +184,19 @@ def _start_parts(
     jobs = PlanningJobs(
         store,
         hub,
-        domain.plan,
+        planner.plan,
         workers=settings.workers,
         max_attempts=settings.max_attempts,
-        warm_up=domain.warm_up,
+        warm_up=planner.warm_up,
     )
     jobs.start()
-    return Service(settings, store, hub, domain, jobs, manager, robot)
+    return Service(settings, store, hub, jobs, manager, robot, PlanWriter(store))
 
 
 def _stop(service: Service) -> None:
     service.hub.close()
-    for step in (service.executions.stop, service.jobs.stop, service.robot.close):
+    steps = (service.plan_writer.close, service.executions.stop, service.jobs.stop)
+    for step in (*steps, service.robot.close):
         try:
             step()
         except Exception:
@@ -186,14 +214,17 @@ _COMMON_ERRORS = {
     "500": "internal error (a bug: please report it)",
 }
 _POST_ERRORS = {
+    "403": "a browser request from another site (Origin) may not change anything",
     "409": "conflict: the Idempotency-Key's first request is still running, or the "
     "resource's state does not allow this",
     "413": "request body over 4 MiB",
+    "415": "the request's Content-Type is not application/json",
 }
 
 
-def _openapi(app: FastAPI) -> dict[str, Any]:
-    """FastAPI's schema with every error response as problem+json (RFC 9457)."""
+def _openapi(app: FastAPI, *, with_token: bool) -> dict[str, Any]:
+    """FastAPI's schema with every error response as problem+json (RFC 9457); the
+    bearer scheme is declared on the robot's routes exactly when a token is set."""
     if app.openapi_schema is not None:
         return app.openapi_schema
     schema = get_openapi(
@@ -212,36 +243,16 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
             if method == "post":
                 for code, description in _POST_ERRORS.items():
                     responses.setdefault(code, {"description": description})
-            if operation.get("security") or "401" in responses:
+            if not with_token:
+                operation.pop("security", None)
+                responses.pop("401", None)
+            elif operation.get("security"):
                 responses.setdefault("401", {"description": "bearer token missing or wrong"})
             for code, response in responses.items():
                 if code.isdigit() and int(code) >= 400:
                     response["content"] = _PROBLEM_CONTENT
     components["Problem"].pop("$defs", None)
-    _add_configuration_schema(schema)
+    if not with_token:
+        schema["components"].pop("securitySchemes", None)
     app.openapi_schema = schema
     return schema
-
-
-_CONFIG_REF = {"$ref": "#/components/schemas/Configuration"}
-
-
-def _add_configuration_schema(schema: dict[str, Any]) -> None:
-    """The configuration file's JSON Schema for the bodies that carry configurations."""
-    config = configuration_json_schema()
-    text = json.dumps(config).replace('"#/$defs/', '"#/components/schemas/')
-    config = json.loads(text)
-    components = schema["components"]["schemas"]
-    for name, sub in config.pop("$defs", {}).items():
-        components.setdefault(name, sub)
-    config.pop("$schema", None)
-    components["Configuration"] = config
-    paths = schema["paths"]
-    for path in ("/configurations", "/configurations/validate"):
-        body = paths[path]["post"]["requestBody"]["content"]["application/json"]
-        body["schema"] = _CONFIG_REF
-    request = components["PlanRequest"]["properties"]
-    for end in ("start", "goal"):
-        request[end]["anyOf"] = [_CONFIG_REF, {"type": "string", "minLength": 1}]
-    for name in ("ConfigurationPublic",):
-        components[name]["properties"]["configuration"] = _CONFIG_REF

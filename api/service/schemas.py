@@ -2,19 +2,34 @@
 
 Configurations travel as the configuration file's JSON (the topology schema);
 plans as the plan document (``topology.plan``). Angles are degrees, times seconds.
+A plan request's options are the library's :class:`planner.PlanOptions` with the same
+defaults (the time limit's is the service's ``--time-limit``, itself the library's
+unless set); :func:`plan_options` turns them into one.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    Strict,
+    WithJsonSchema,
+    field_validator,
+)
 
 from api.service.problems import Problem, ProblemItem
-from planner.paths import PLANNERS
+from planner import ALL_MODULES, PLANNERS, PlanOptions
+from topology.document import ConfigurationDocument
+from topology.plan import PlanDocument
 
 __all__ = [
+    "CONFIGURATION_REF",
     "CancelPublic",
+    "ConfigurationBody",
     "ConfigurationPublic",
     "ExecutionPublic",
     "ExecutionRequest",
@@ -26,6 +41,8 @@ __all__ = [
     "RobotPublic",
     "StopPublic",
     "ValidationPublic",
+    "joint_states",
+    "plan_options",
 ]
 
 PlanStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
@@ -36,14 +53,65 @@ def _configuration_or_id(value: Any) -> Any:
     # One clear error instead of one per member of the union.
     if not isinstance(value, dict | str):
         raise ValueError("must be a configuration document (an object) or a configuration id")
+    if isinstance(value, str) and not 1 <= len(value) <= 64:
+        raise ValueError("a configuration id has 1 to 64 characters")
     return value
 
 
-ConfigurationRef = Annotated[dict[str, Any] | str, BeforeValidator(_configuration_or_id)]
+#: Where a request carries a configuration, its schema is the file format's
+#: (:class:`topology.document.ConfigurationDocument`); the document itself is checked
+#: by :func:`api.service.core.check_configuration`, which finds every problem at once
+#: (structure and geometry) rather than the first of its shape.
+CONFIGURATION_REF = {"$ref": "#/components/schemas/ConfigurationDocument"}
+ConfigurationBody = Annotated[dict[str, Any], WithJsonSchema(CONFIGURATION_REF)]
+ConfigurationRef = Annotated[
+    dict[str, Any] | str,
+    BeforeValidator(_configuration_or_id),
+    WithJsonSchema(
+        {
+            "anyOf": [CONFIGURATION_REF, {"type": "string", "minLength": 1, "maxLength": 64}],
+            "description": "a configuration document, or the id of a stored one",
+        }
+    ),
+]
 
 
 class _Request(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+_LIBRARY = PlanOptions()  # the library's defaults are the service's
+GoalJointStates = (
+    list[Annotated[str, Field(min_length=1, max_length=64)]] | Literal["all", "none"] | None
+)
+
+
+def joint_states(value: GoalJointStates) -> tuple[str, ...]:
+    """Every spelling of ``goal_joint_states`` in the library's: ``("*",)`` for every
+    goal module (``null``, ``"all"``, ``["*"]``), ``()`` for none (``[]``, ``"none"``)."""
+    if value is None or value == "all":
+        return ALL_MODULES
+    if value == "none":
+        return ()
+    return ALL_MODULES if "*" in value else tuple(value)
+
+
+def plan_options(options: dict[str, Any]) -> PlanOptions:
+    """A stored plan request's options (``PlanRequest``'s, time limit filled in) as the
+    library's :class:`planner.PlanOptions`.
+
+    Raises:
+        InputError: an option the planner refuses.
+    """
+    return PlanOptions(
+        planner=options.get("planner", _LIBRARY.planner),
+        ompl_planner=options.get("ompl_planner", _LIBRARY.ompl_planner),
+        time_limit_s=float(options.get("time_limit_s") or _LIBRARY.time_limit_s),
+        max_expansions=options.get("max_expansions") or _LIBRARY.max_expansions,
+        seed=int(options.get("seed", _LIBRARY.seed)),
+        match=options.get("match", _LIBRARY.match),
+        goal_joint_states=joint_states(options.get("goal_joint_states")),
+    )
 
 
 class PlanRequest(_Request):
@@ -51,28 +119,38 @@ class PlanRequest(_Request):
 
     start: ConfigurationRef = Field(description="a configuration document or its id")
     goal: ConfigurationRef = Field(description="a configuration document or its id")
-    planner: Literal["astar", "bfs"] = Field("astar", description="the search")
-    ompl_planner: str = Field("RRTConnect", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_]+$")
-    time_limit_s: float | None = Field(
-        None, gt=0, description="planning time limit (default: the service's)"
+    planner: Literal["astar", "bfs"] = Field(_LIBRARY.planner, description="the search")
+    ompl_planner: str = Field(
+        _LIBRARY.ompl_planner, min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_]+$"
     )
-    max_expansions: int | None = Field(None, ge=1, le=10_000_000)
-    seed: int = Field(0, ge=0, le=2**32 - 1)
+    time_limit_s: Annotated[float, Strict()] | None = Field(
+        None, gt=0, description="planning time limit (null: the service's --time-limit)"
+    )
+    max_expansions: Annotated[int, Strict()] | None = Field(
+        _LIBRARY.max_expansions, ge=1, le=10_000_000, description="null: the default"
+    )
+    seed: Annotated[int, Strict()] = Field(_LIBRARY.seed, ge=0, le=2**32 - 1)
     match: Literal["renaming", "exact"] = Field(
-        "renaming", description="goal matched up to renaming modules, or by exact ids"
+        _LIBRARY.match, description="goal matched up to renaming modules, or by exact ids"
     )
-    goal_joint_states: list[str] | None = Field(
-        None,
-        max_length=1000,
-        description="goal module ids whose joint states the plan must reach; "
-        "null (default): every module's; []: the topology only",
+    goal_joint_states: GoalJointStates = Field(
+        "all" if _LIBRARY.goal_joint_states == ALL_MODULES else "none",
+        description="goal modules whose joint states the plan must reach: 'all' "
+        "(default; also null or ['*']), 'none' (also []: the topology alone) or their ids",
     )
+
+    @field_validator("goal_joint_states")
+    @classmethod
+    def _at_most(cls, value: GoalJointStates) -> GoalJointStates:
+        if isinstance(value, list) and len(value) > 1000:
+            raise ValueError("at most 1000 module ids")
+        return value
 
     @field_validator("ompl_planner")
     @classmethod
     def _known_planner(cls, value: str) -> str:
         if value not in PLANNERS:
-            raise ValueError(f"{value!r} is not one of {', '.join(PLANNERS)}")
+            raise ValueError(f"not one of {', '.join(PLANNERS)}")
         return value
 
 
@@ -81,8 +159,8 @@ class PlanPublic(BaseModel):
 
     id: str
     status: PlanStatus
-    plan: dict[str, Any] | None = Field(description="the plan document once succeeded")
-    error: dict[str, Any] | None = Field(description="a problem object once failed")
+    plan: PlanDocument | None = Field(description="the plan document once succeeded")
+    error: Problem | None = Field(description="a problem object once failed or cancelled")
     stats: dict[str, Any] = Field(description="planner statistics (running: latest progress)")
     attempts: int
     cancel_requested: bool
@@ -103,7 +181,7 @@ class ConfigurationPublic(BaseModel):
 
     id: str
     key: str | None = Field(description="canonical key: equal up to renaming modules")
-    configuration: dict[str, Any]
+    configuration: ConfigurationDocument
 
 
 class ValidationPublic(BaseModel):
@@ -131,7 +209,7 @@ class ExecutionPublic(BaseModel):
     steps_done: int
     last_confirmed_step: int | None
     journal: list[dict[str, Any]]
-    error: dict[str, Any] | None
+    error: Problem | None
     abort_requested: bool
     created_at: float
     updated_at: float
@@ -157,7 +235,7 @@ class RobotPublic(BaseModel):
     """``GET /robot``."""
 
     modules: dict[str, ModuleReadingPublic]
-    configuration: dict[str, Any] | None = Field(
+    configuration: ConfigurationDocument | None = Field(
         description="topology from the execution journal, joint states as measured"
     )
     topology_source: str

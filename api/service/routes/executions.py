@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Query, Response, status
+from fastapi import APIRouter, Header, Response, status
 from fastapi.responses import JSONResponse, StreamingResponse
 
-from api.service.context import Authorized, Service, ServiceDep
+from api.service.context import EMPTY_BODY, Authorized, NoBody, Service, ServiceDep
 from api.service.events import final_status, sse_stream
-from api.service.problems import ApiProblem
-from api.service.routes.plans import _SSE_HEADERS, SSE_RESPONSE, _event_id
+from api.service.problems import ApiProblem, not_found
+from api.service.routes.plans import _SSE_HEADERS, SSE_RESPONSE, AfterQuery, _event_id
 from api.service.schemas import ExecutionPublic, ExecutionRequest, StopPublic
 from api.service.store import EXECUTION_TERMINAL
 
@@ -29,7 +29,7 @@ _UNAVAILABLE: dict[int | str, dict[str, Any]] = {
 def _row(service: Service, execution_id: str) -> dict[str, Any]:
     row = service.store.get_execution(execution_id)
     if row is None:
-        raise ApiProblem("not_found", f"no execution {execution_id}", status=404)
+        raise not_found("execution", execution_id)
     return row
 
 
@@ -55,15 +55,26 @@ def create_execution(
 
 
 @router.get("/executions/{execution_id}", response_model=ExecutionPublic)
-def get_execution(execution_id: str, service: ServiceDep) -> ExecutionPublic:
+async def get_execution(execution_id: str, service: ServiceDep) -> Response:
     """An execution: status, steps done and the journal of confirmed steps."""
-    return _public(_row(service, execution_id))
+    # answered on the event loop from the stored JSON text; a finished execution's
+    # body never changes, so it is kept
+    body = service.finished_executions.get(execution_id)
+    if body is None:
+        view = service.store.execution_json(execution_id)
+        if view is None:
+            raise not_found("execution", execution_id)
+        status_now, body = view
+        if status_now in EXECUTION_TERMINAL:
+            service.finished_executions.put(execution_id, body)
+    return Response(body, media_type="application/json")
 
 
 @router.post(
     "/executions/{execution_id}/abort",
     response_model=ExecutionPublic,
-    dependencies=[Authorized],
+    dependencies=[Authorized, NoBody],
+    openapi_extra=EMPTY_BODY,
     responses={
         **_AUTH,
         **_CONFLICT,
@@ -88,7 +99,7 @@ def execution_events(
     execution_id: str,
     service: ServiceDep,
     last_event_id: Annotated[str | None, Header()] = None,
-    after: Annotated[int | None, Query(ge=0, description="resume after this event id")] = None,
+    after: AfterQuery = None,
 ) -> StreamingResponse:
     """The execution's events as SSE (``status``, ``step``); ends after a final status."""
     _row(service, execution_id)
@@ -102,7 +113,13 @@ def execution_events(
     return StreamingResponse(stream, media_type="text/event-stream", headers=_SSE_HEADERS)
 
 
-@router.post("/estop", response_model=StopPublic, dependencies=[Authorized], responses=_AUTH)
+@router.post(
+    "/estop",
+    response_model=StopPublic,
+    dependencies=[Authorized, NoBody],
+    responses=_AUTH,
+    openapi_extra=EMPTY_BODY,
+)
 def emergency_stop(service: ServiceDep) -> StopPublic:
     """Every relay of every module off, and every running execution aborted."""
     stopped, failed, aborted = service.executions.estop()
