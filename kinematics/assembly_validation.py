@@ -21,7 +21,7 @@ from kinematics.collision import DEFAULT_BODY, BodyModel, collision_free, find_c
 from kinematics.constants import SLG_NAMES
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits, check_poses, valid_poses
 from topology.configuration import Configuration
-from topology.convert import configuration_from_document
+from topology.convert import configuration_from_document, missing_joint_state_problems
 from topology.document import ConfigurationDocument
 from topology.errors import GeometryError
 from topology.problems import Problem, problem_lines
@@ -202,9 +202,12 @@ def document_problems(
 ) -> list[Problem]:
     """All problems of a document: structural ones, or (when there are none and
     ``geometry``) geometric ones. Geometry needs a sound structure, so it is not
-    checked while structural problems remain."""
+    checked while structural problems remain; a topology-only document (modules
+    without joint states) has a ``missing_joint_state`` problem for each."""
     problems = structure_problems(document)
     if problems or not geometry:
         return problems
+    if document.topology_only:
+        return missing_joint_state_problems(document)
     cfg = configuration_from_document(document)
     return geometry_problems(cfg, limits=limits, tolerances=tolerances, body=body)

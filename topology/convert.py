@@ -16,7 +16,9 @@ from topology.document import (
     ModuleSpec,
     parse_document,
 )
+from topology.errors import ConfigurationError
 from topology.parts import Connection, Dock, Port
+from topology.problems import Problem, problem_lines
 from topology.structure import check_structure
 from topology.units import deg_to_rad, rad_to_deg
 
@@ -24,7 +26,10 @@ __all__ = [
     "DEGREE_DECIMALS",
     "configuration_from_document",
     "configuration_to_document",
+    "missing_joint_state_problems",
     "parse_configuration",
+    "topology_from_document",
+    "topology_to_document",
 ]
 
 #: Decimals of the degrees written to files: far below any sensor's resolution, and
@@ -44,11 +49,11 @@ def _end(port: Port) -> ModuleEnd | DockEnd:
     return ModuleEnd(module=port.node, connector=port.connector)
 
 
-def configuration_from_document(document: ConfigurationDocument) -> Configuration:
-    """The configuration a document describes.
+def topology_from_document(document: ConfigurationDocument) -> Topology:
+    """The topology a document describes (joint states, if any, are not read).
 
-    Deflections become quarter turns (mod 360 deg), SLG angles radians, dock axes unit
-    vectors (x made exactly perpendicular to z).
+    Deflections become quarter turns (mod 360 deg), dock axes unit vectors (x made
+    exactly perpendicular to z).
 
     Raises:
         StructureError: the document has structural problems; ``problems`` lists all of
@@ -68,7 +73,41 @@ def configuration_from_document(document: ConfigurationDocument) -> Configuratio
         Connection(_port(c.a), _port(c.b), round(c.deflection_deg / 90.0) % 4, locked=c.locked)
         for c in document.connections
     )
-    topology = Topology(tuple(m.id for m in document.modules), docks, connections)
+    return Topology(tuple(m.id for m in document.modules), docks, connections)
+
+
+def missing_joint_state_problems(document: ConfigurationDocument) -> list[Problem]:
+    """A ``missing_joint_state`` problem for every module without ``slg_deg``."""
+    return [
+        Problem(
+            f"$.modules[{i}].slg_deg",
+            f"module {document.modules[i].id!r} has no joint state (a topology-only "
+            "module: `modur config realize` finds one)",
+            "missing_joint_state",
+        )
+        for i in document.missing_joint_states
+    ]
+
+
+def configuration_from_document(document: ConfigurationDocument) -> Configuration:
+    """The configuration a document describes.
+
+    Deflections become quarter turns (mod 360 deg), SLG angles radians, dock axes unit
+    vectors (x made exactly perpendicular to z).
+
+    Raises:
+        StructureError: the document has structural problems; ``problems`` lists all of
+            them with their JSON paths (see :func:`topology.structure.structure_problems`).
+        ConfigurationError: a module has no joint state (a topology-only document:
+            see :func:`topology_from_document`); ``problems`` names every such module.
+    """
+    topology = topology_from_document(document)
+    missing = missing_joint_state_problems(document)
+    if missing:
+        raise ConfigurationError(
+            f"the configuration is topology-only: {len(missing)} module(s) have no joint state",
+            problem_lines(missing),
+        )
     slg_deg = np.array([m.slg_deg for m in document.modules], dtype=np.float64)
     return Configuration(
         topology,
@@ -83,17 +122,11 @@ def _deg(value_rad: float) -> float:
     return value + 0.0  # no "-0.0" in files
 
 
-def configuration_to_document(configuration: Configuration) -> ConfigurationDocument:
-    """The document of a configuration (degrees with :data:`DEGREE_DECIMALS` decimals)."""
-    topo = configuration.topology
-    modules = [
-        ModuleSpec(
-            id=module_id,
-            address=configuration.addresses[i],
-            slg_deg=[_deg(float(v)) for v in configuration.slg_rad[i]],
-        )
-        for i, module_id in enumerate(topo.module_ids)
-    ]
+def topology_to_document(
+    topology: Topology, *, name: str | None = None, addresses: tuple[str | None, ...] = ()
+) -> ConfigurationDocument:
+    """The topology-only document of a topology (no joint states)."""
+    addresses = addresses or (None,) * len(topology.module_ids)
     docks = [
         DockSpec(
             id=d.id,
@@ -101,7 +134,7 @@ def configuration_to_document(configuration: Configuration) -> ConfigurationDocu
             z_axis=list(d.z_axis),
             x_axis=list(d.x_axis),
         )
-        for d in topo.docks
+        for d in topology.docks
     ]
     connections = [
         ConnectionSpec(
@@ -110,16 +143,28 @@ def configuration_to_document(configuration: Configuration) -> ConfigurationDocu
             deflection_deg=90.0 * c.deflection_quarters,
             locked=c.locked,
         )
-        for c in topo.connections
+        for c in topology.connections
     ]
     return ConfigurationDocument(
         format=FORMAT_NAME,
         version=FORMAT_VERSION,
-        name=configuration.name,
+        name=name,
         docks=docks,
-        modules=modules,
+        modules=[ModuleSpec(id=m, address=addresses[i]) for i, m in enumerate(topology.module_ids)],
         connections=connections,
     )
+
+
+def configuration_to_document(configuration: Configuration) -> ConfigurationDocument:
+    """The document of a configuration (degrees with :data:`DEGREE_DECIMALS` decimals)."""
+    document = topology_to_document(
+        configuration.topology, name=configuration.name, addresses=configuration.addresses
+    )
+    modules = [
+        spec.model_copy(update={"slg_deg": [_deg(float(v)) for v in configuration.slg_rad[i]]})
+        for i, spec in enumerate(document.modules)
+    ]
+    return document.model_copy(update={"modules": modules})
 
 
 def parse_configuration(text: str | bytes) -> Configuration:

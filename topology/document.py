@@ -35,6 +35,7 @@ from typing import Annotated, Any, Final, Literal
 
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Discriminator,
     Field,
@@ -92,9 +93,12 @@ class ModuleSpec(_Spec):
         description="Hardware address the bridge resolves (a serial port or a bus id); "
         "opaque to the planner.",
     )
-    slg_deg: Annotated[list[float], Field(min_length=6, max_length=6)] = Field(
+    slg_deg: Annotated[list[float], Field(min_length=6, max_length=6)] | None = Field(
+        default=None,
         description="The six SLG arc angles in degrees, in the order AB, AC, AD, BC, BD, CD "
-        "(physical connectors, independent of which connector is the input)."
+        "(physical connectors, independent of which connector is the input). Left out in "
+        "a topology-only goal: the planner then matches the topology alone, and "
+        "`modur config realize` finds joint states.",
     )
 
 
@@ -127,6 +131,14 @@ class DockEnd(_Spec):
     dock: Identifier
 
 
+def _module_entry(value: Any) -> Any:
+    # A module given only as its id (a topology-only goal) is {"id": ...}.
+    return {"id": value} if isinstance(value, str) else value
+
+
+ModuleEntry = Annotated[ModuleSpec, BeforeValidator(_module_entry)]
+
+
 def _end_kind(value: Any) -> str:
     if isinstance(value, dict):
         return "dock" if "dock" in value else "module"
@@ -157,14 +169,32 @@ class ConnectionSpec(_Spec):
 
 
 class ConfigurationDocument(_Spec):
-    """A whole configuration file (format version 1)."""
+    """A whole configuration file (format version 1).
+
+    A module without ``slg_deg`` makes the document topology-only
+    (:attr:`topology_only`): a goal the planner matches by its topology alone, or the
+    input of realisation; it is not yet a configuration the robot can be in.
+    """
 
     format: Literal["modur-configuration"]
     version: Literal[1]
     name: str | None = None
     docks: list[DockSpec] = Field(default_factory=list)
-    modules: list[ModuleSpec] = Field(default_factory=list)
+    modules: list[ModuleEntry] = Field(
+        default_factory=list,
+        description="The modules: objects, or (in a topology-only goal) bare ids.",
+    )
     connections: list[ConnectionSpec] = Field(default_factory=list)
+
+    @property
+    def topology_only(self) -> bool:
+        """True when some module has no joint state (``slg_deg`` left out)."""
+        return any(m.slg_deg is None for m in self.modules)
+
+    @property
+    def missing_joint_states(self) -> list[int]:
+        """Indices of the modules without a joint state."""
+        return [i for i, m in enumerate(self.modules) if m.slg_deg is None]
 
 
 def _format_location(loc: tuple[int | str, ...]) -> str:
@@ -240,6 +270,10 @@ def dump_document(document: ConfigurationDocument) -> str:
 def configuration_json_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of configuration documents, version 1."""
     schema = ConfigurationDocument.model_json_schema()
+    modules = schema["properties"]["modules"]
+    modules["items"] = {
+        "anyOf": [modules["items"], schema["$defs"]["ModuleSpec"]["properties"]["id"]]
+    }
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "MODUR configuration (version 1)"
     return schema

@@ -1,5 +1,8 @@
 """``modur plan START GOAL -o PLAN``: plan a reconfiguration and write the plan document.
 
+GOAL may be a topology alone (no joint states, or the notation): it is then reached
+by its topology (see :mod:`planner.goals`).
+
 Exit 0 with the plan written; 1 with the reason when the start or the goal is invalid
 or no plan exists within the limits; 2 when an input cannot be read or parsed.
 """
@@ -12,11 +15,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from api.cli.configfile import read_document
 from topology.configuration import Configuration
-from topology.convert import parse_configuration
-from topology.errors import InputError
+from topology.convert import configuration_from_document
+from topology.document import ConfigurationDocument
+from topology.errors import ConfigurationError, InputError
+from topology.plan import GoalMatch
 
-__all__ = ["read_configuration", "register", "run"]
+__all__ = ["read_configuration", "read_goal", "register", "run"]
 
 
 def register(sub: Any) -> None:
@@ -71,28 +77,42 @@ def register(sub: Any) -> None:
 
 
 def read_configuration(path: str, *, what: str) -> Configuration:
-    """Read and parse a configuration file.
+    """Read and parse a configuration file (JSON or the notation).
 
     Raises:
         InputError: the file cannot be read, or is not a configuration document.
         StructureError: it is one, with structural problems.
+        ConfigurationError: it has no joint states (topology only).
     """
     try:
-        text = Path(path).read_bytes()
-    except OSError as exc:
-        raise InputError(f"{what} {path}: cannot read ({exc.strerror or exc})") from exc
-    try:
-        return parse_configuration(text)
+        return configuration_from_document(read_document(path))
     except InputError as exc:
-        raise type(exc)(f"{what} {path}: {exc}") from exc
+        raise type(exc)(f"{what} {exc}") from exc
+    except ConfigurationError as exc:
+        raise type(exc)(f"{what} {path}: {exc}", exc.problems) from exc
+
+
+def read_goal(path: str) -> ConfigurationDocument:
+    """Read a goal file: a configuration, or a topology alone (JSON or the notation).
+
+    Raises:
+        InputError: the file cannot be read or parsed.
+        StructureError: structural problems, every one with its place.
+    """
+    try:
+        return read_document(path)
+    except InputError as exc:
+        raise type(exc)(f"goal {exc}") from exc
+    except ConfigurationError as exc:
+        raise type(exc)(f"goal {exc}", exc.problems) from exc
 
 
 def run(args: argparse.Namespace) -> int:
     from api.cli.cmd_replay import describe_goal, goal_joints_arg
-    from planner import PlanOptions, plan  # OMPL and the search load only to plan
+    from planner import PlanOptions, plan_to_goal  # OMPL and the search load only to plan
 
     start = read_configuration(args.start, what="start")
-    goal = read_configuration(args.goal, what="goal")
+    goal = read_goal(args.goal)
     options = PlanOptions(
         planner=args.planner,
         ompl_planner=args.ompl_planner,
@@ -102,18 +122,22 @@ def run(args: argparse.Namespace) -> int:
         match=args.match,
         goal_joint_states=goal_joints_arg(args.goal_joints) or (),
     )
-    document = plan(start, goal, options)
+    document = plan_to_goal(start, goal, options)
     text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"
     try:
         Path(args.output).write_text(text, encoding="utf-8")
     except OSError as exc:
         raise InputError(f"plan {args.output}: cannot write ({exc.strerror or exc})") from exc
     stats = document.stats
+    claim = document.goal_match or GoalMatch(
+        match=options.match, joint_states=list(options.goal_joint_states)
+    )
     end = document.steps[-1].waypoints[-1].t_s if document.steps else 0.0
     print(
         f"plan: {len(document.steps)} step(s), {end:.1f} s of motion, found in "
         f"{stats['time_s']:.2f} s ({stats['nodes_expanded']} expanded); wrote {args.output}\n"
-        f"  it reaches {describe_goal(options.match, options.goal_joint_states)}",
+        f"  it reaches {describe_goal(claim.match, tuple(claim.joint_states))}"
+        + (" (the goal was given as a topology)" if stats.get("goal") == "topology" else ""),
         file=sys.stdout,
     )
     return 0

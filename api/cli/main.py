@@ -20,6 +20,7 @@ def _command_modules() -> list[ModuleType]:
     # Imported lazily so that ``modur --help`` stays fast and a command's heavy
     # dependencies (OMPL, FastAPI) load only when that command runs.
     from api.cli import (
+        cmd_config,
         cmd_demo,
         cmd_execute,
         cmd_experiment,
@@ -40,6 +41,7 @@ def _command_modules() -> list[ModuleType]:
         cmd_validate,
         cmd_fk,
         cmd_topology,
+        cmd_config,
         cmd_workspace,
         cmd_plan,
         cmd_replay,
