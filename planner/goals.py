@@ -21,13 +21,12 @@ from collections.abc import Callable
 from typing import Any
 
 from planner.options import ALL_MODULES, PlanOptions
-from planner.realize import RealizeOptions, realize
+from planner.realize import RealizeOptions, realize_document
 from topology.configuration import Configuration
-from topology.convert import configuration_from_document, topology_from_document
+from topology.convert import configuration_from_document
 from topology.document import ConfigurationDocument
 from topology.errors import GeometryError, InvalidProblem
 from topology.plan import GoalMatch, PlanDocument
-from topology.units import deg_to_rad
 
 __all__ = ["plan_to_goal", "realize_goal"]
 
@@ -41,24 +40,19 @@ def realize_goal(goal: ConfigurationDocument, options: PlanOptions) -> Configura
         InvalidProblem: joint states asked for (``goal_joint_states``) that the goal
             does not give, or a goal topology that cannot be realised (the reason).
     """
-    topology = topology_from_document(goal)
-    given = {m.id: deg_to_rad(m.slg_deg) for m in goal.modules if m.slg_deg is not None}
+    given = {m.id for m in goal.modules if m.slg_deg is not None}
     wanted = options.goal_joint_states
     if tuple(wanted) == ALL_MODULES:
         wanted = tuple(m.id for m in goal.modules)
-    missing = [m for m in wanted if m in topology.module_ids and m not in given]
+    ids = {m.id for m in goal.modules}
+    missing = [m for m in wanted if m in ids and m not in given]
     if missing:
         raise InvalidProblem(
             "the goal gives no joint states for modules whose joint states the plan should reach",
             [f"goal_joint_states: goal module {m!r} has no slg_deg" for m in missing],
         )
     try:
-        return realize(
-            topology,
-            options=RealizeOptions(seed=options.seed),
-            fixed_slg_rad=given,
-            name=goal.name,
-        )
+        return realize_document(goal, options=RealizeOptions(seed=options.seed))
     except GeometryError as exc:
         raise InvalidProblem(f"the goal's topology: {exc}", exc.problems) from exc
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,10 +54,12 @@ from planner.collide import PLANNING_BODY, Collider
 from planner.ik import IkOptions, solve_ik
 from planner.margins import N_MARGINS, pose_margins
 from topology.configuration import Configuration, Topology
+from topology.convert import topology_from_document
+from topology.document import ConfigurationDocument
 from topology.errors import GeometryError, InputError
 from topology.parts import Port
 
-__all__ = ["RealizeOptions", "realize"]
+__all__ = ["RealizeOptions", "realize", "realize_document"]
 
 L = TABLE_I.L_mm
 #: The regular tetrahedron's pose relative to input D (deg): A, B, C at 19.47 deg
@@ -119,7 +122,7 @@ def realize(
     topology: Topology,
     *,
     options: RealizeOptions | None = None,
-    fixed_slg_rad: dict[str, npt.ArrayLike] | None = None,
+    fixed_slg_rad: Mapping[str, npt.ArrayLike] | None = None,
     name: str | None = None,
 ) -> Configuration:
     """Joint states for ``topology`` that make it a valid configuration.
@@ -171,6 +174,25 @@ def realize(
         slg = joint_states_from_poses(probe, poses)
         return Configuration(topology, slg, name=name)
     raise GeometryError("no realisation found", _failure(problem, best, options))
+
+
+def realize_document(
+    document: ConfigurationDocument, *, options: RealizeOptions | None = None
+) -> Configuration:
+    """:func:`realize` for a configuration document: its topology, keeping the joint
+    states it gives, named as it is.
+
+    Raises:
+        StructureError: the document's structural problems, all with their JSON paths.
+        GeometryError: see :func:`realize`.
+    """
+    given = {
+        m.id: np.radians(np.asarray(m.slg_deg, dtype=np.float64))
+        for m in document.modules
+        if m.slg_deg is not None
+    }
+    topology = topology_from_document(document)
+    return realize(topology, options=options, fixed_slg_rad=given, name=document.name)
 
 
 def _input(topology: Topology, module_id: str) -> str:

@@ -135,7 +135,7 @@ class Builder:
                 raise StructureError(f"{text!r} is neither a module's connector (m.C) nor a dock")
             return DockEnd(dock=text)
         self._modules.setdefault(m.group(1), None)
-        return ModuleEnd(module=m.group(1), connector=m.group(2))  # type: ignore[arg-type]
+        return ModuleEnd(module=m.group(1), connector=m.group(2))
 
     def document(self) -> ConfigurationDocument:
         """The configuration document, its structure checked.

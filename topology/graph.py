@@ -65,7 +65,13 @@ def document_to_graph(document: ConfigurationDocument) -> nx.MultiGraph:
     for i, m in enumerate(document.modules):
         if m.id in graph:
             duplicates.append(f"$.modules[{i}].id: duplicate id {m.id!r}")
-        graph.add_node(m.id, kind="module", order=i, address=m.address, slg_deg=list(m.slg_deg))
+        graph.add_node(
+            m.id,
+            kind="module",
+            order=i,
+            address=m.address,
+            slg_deg=None if m.slg_deg is None else list(m.slg_deg),
+        )
     if duplicates:
         raise StructureError("ids must be unique to build the graph", duplicates)
     for i, c in enumerate(document.connections):

@@ -60,6 +60,7 @@ _CONNECTION = re.compile(rf"^({_ID})>({_ID})(?:@([-+]?\d+))?(~?)$")
 _DOCK = re.compile(rf"^({_ID})={_VEC}(?:z{_VEC})?(?:x{_VEC})?$")
 _MODULE = re.compile(rf"^{_ID}$")
 _END = re.compile(rf"^({_ID})\.([ABCD])$")
+_BAD_END = re.compile(rf"^{_ID}\.[A-Za-z]$")
 _TOKEN = re.compile(r"\S+")
 
 
@@ -107,12 +108,15 @@ def _vector(groups: tuple[str | None, ...], default: list[float]) -> list[float]
 
 def _end(reader: _Reader, text: str, place: str) -> ModuleEnd | DockEnd:
     m = _END.match(text)
+    if m is None and _BAD_END.match(text):
+        reader.errors.append(f"{place}: {text!r}: unknown connector (A, B, C or D)")
+        return DockEnd(dock=text)
     if m is None:
         if text not in reader.docks:
             reader.docks[text] = DockSpec(id=text, position_mm=[0.0, 0.0, 0.0])
         return DockEnd(dock=text)
     reader.modules.setdefault(m.group(1), place)
-    return ModuleEnd(module=m.group(1), connector=m.group(2))  # type: ignore[arg-type]
+    return ModuleEnd(module=m.group(1), connector=m.group(2))
 
 
 def _read(reader: _Reader, token: str, place: str) -> None:

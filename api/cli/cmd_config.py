@@ -20,11 +20,10 @@ from typing import Any
 
 from api.cli.configfile import read_document
 from topology.builder import chain_document, tree_document
-from topology.convert import configuration_to_document, topology_from_document
+from topology.convert import configuration_to_document
 from topology.document import ConfigurationDocument, dump_document
 from topology.errors import InputError
 from topology.notation import format_notation
-from topology.units import deg_to_rad
 
 __all__ = ["register", "run_chain", "run_notation", "run_realize", "run_tree"]
 
@@ -80,13 +79,10 @@ def _generated(parser: argparse.ArgumentParser) -> None:
 
 
 def _realized(document: ConfigurationDocument, seed: int, time_limit_s: float) -> str:
-    from planner.realize import RealizeOptions, realize  # the kinematics load only here
+    from planner.realize import RealizeOptions, realize_document  # kinematics load here
 
-    given = {m.id: deg_to_rad(m.slg_deg) for m in document.modules if m.slg_deg is not None}
     options = RealizeOptions(seed=seed, time_limit_s=time_limit_s)
-    configuration = realize(
-        topology_from_document(document), options=options, fixed_slg_rad=given, name=document.name
-    )
+    configuration = realize_document(document, options=options)
     return dump_document(configuration_to_document(configuration))
 
 

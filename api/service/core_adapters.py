@@ -216,18 +216,21 @@ def _plan_document(plan: dict[str, Any]) -> PlanDocument:
         raise ReplayError(f"the stored plan is not a plan document: {exc}") from exc
 
 
-def _goal_joint_states(options: dict[str, Any]) -> tuple[str, ...]:
+def _goal_joint_states(options: dict[str, Any], plan: PlanDocument) -> tuple[str, ...]:
     wanted = options.get("goal_joint_states")
+    if wanted is None and plan.goal_match is not None:
+        wanted = plan.goal_match.joint_states  # what the plan claims (a topology goal)
     return ("*",) if wanted is None else tuple(wanted)
 
 
 def _replay(plan: dict[str, Any], options: dict[str, Any]) -> ReplayReport:
     from kinematics.replay import replay
 
+    document = _plan_document(plan)
     return replay(
-        _plan_document(plan),
+        document,
         up_to_renaming=options.get("match", "renaming") == "renaming",
-        goal_joint_states=_goal_joint_states(options),
+        goal_joint_states=_goal_joint_states(options, document),
     )
 
 
@@ -269,9 +272,12 @@ def plan_job(
         InvalidProblem, NoPlanFound, PlanningTimeout, PlanningCancelled: the planner's.
         InputError: an option the planner refuses.
     """
-    from planner import ALL_MODULES, PlanOptions, plan
+    from planner import ALL_MODULES, PlanOptions, plan_to_goal
 
+    target = ConfigurationDocument.model_validate(goal)
     wanted = options.get("goal_joint_states")
+    if wanted is None and target.topology_only:
+        wanted = []  # a topology-only goal: its topology alone
     plan_options = PlanOptions(
         planner=options.get("planner", "astar"),
         ompl_planner=options.get("ompl_planner", "RRTConnect"),
@@ -281,9 +287,9 @@ def plan_job(
         match=options.get("match", "renaming"),
         goal_joint_states=ALL_MODULES if wanted is None else tuple(wanted),
     )
-    document = plan(
+    document = plan_to_goal(
         _configuration(start),
-        _configuration(goal),
+        target,
         plan_options,
         should_stop=should_stop,
         progress=progress,

@@ -25,6 +25,9 @@ SSE_RESPONSE: dict[int | str, dict[str, Any]] = {
 }
 
 
+_TOPOLOGY_ONLY = "missing_joint_state"
+
+
 def _resolve(
     service: Service, ref: dict[str, Any] | str, where: str, errors: list[ProblemItem]
 ) -> dict[str, Any] | None:
@@ -36,6 +39,8 @@ def _resolve(
         configuration: dict[str, Any] = row["configuration"]
         return configuration
     check = service.domain.check_configuration(ref)
+    if where == "goal" and check.errors and {e.code for e in check.errors} == {_TOPOLOGY_ONLY}:
+        return check.configuration  # a topology-only goal: matched by its topology
     for e in check.errors:
         errors.append(
             item([where], e.detail, e.code).model_copy(
