@@ -78,8 +78,9 @@ def test_validate_geometry_and_structure_only(
         ("{", "not valid JSON"),
         ('{"format": "modur-configuration", "version": 7}', "unsupported configuration version 7"),
         (
-            '{"format": "modur-configuration", "version": 1, "modules": [{"id": "m"}]}',
-            "$.modules[0].slg_deg: Field required",
+            '{"format": "modur-configuration", "version": 1, "modules": [{"id": "m", '
+            '"slg_deg": [1, 2]}]}',
+            "$.modules[0].slg_deg: List should have at least 6 items",
         ),
     ],
 )
@@ -147,3 +148,14 @@ def test_the_installed_command_keeps_its_exit_codes(tmp_path: Path) -> None:
         cwd=ROOT,
     )
     assert table.returncode == 0 and table.stdout.splitlines()[1].split()[:2] == ["m1", "D"]
+
+
+def test_validate_a_topology_only_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = json.loads((EXAMPLES / "chains/chain_2.json").read_text())
+    data["modules"] = ["m1", {"id": "m2"}]  # an id alone, or an object without slg_deg
+    path = write(tmp_path, "topology.json", json.dumps(data))
+    assert main(["validate", path, "--structure-only"]) == 0
+    assert main(["validate", path]) == 1
+    err = capsys.readouterr().err
+    assert "$.modules[0].slg_deg: module 'm1' has no joint state" in err
+    assert "$.modules[1].slg_deg: module 'm2' has no joint state" in err

@@ -114,8 +114,12 @@ def test_committed_json_schema_is_current() -> None:
 def test_json_schema_describes_the_format() -> None:
     schema = configuration_json_schema()
     assert set(schema["required"]) == {"format", "version"}
-    module = schema["$defs"]["ModuleSpec"]["properties"]["slg_deg"]
-    assert module["minItems"] == module["maxItems"] == 6
+    module = schema["$defs"]["ModuleSpec"]
+    assert module["required"] == ["id"]  # slg_deg may be left out: a topology-only module
+    six = module["properties"]["slg_deg"]["anyOf"][0]
+    assert six["minItems"] == six["maxItems"] == 6
+    items = schema["properties"]["modules"]["items"]["anyOf"]
+    assert items[0] == {"$ref": "#/$defs/ModuleSpec"} and items[1]["type"] == "string"
     ends = schema["$defs"]["ConnectionSpec"]["properties"]["a"]
     assert len(ends["oneOf"]) == 2  # a module's connector, or a dock
     assert ConfigurationDocument.model_validate(two_modules()).version == 1

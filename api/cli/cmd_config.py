@@ -6,7 +6,9 @@
 * ``modur config chain N`` and ``modur config tree SPEC`` (SPEC: children per level,
   e.g. ``3,2``): a topology-only document on a dock ``base`` at the origin; with
   ``--realize`` a full configuration.
-* ``modur config notation FILE``: the topology of FILE in the compact notation.
+* ``modur config notation FILE``: the topology of FILE in the compact notation;
+  ``modur config topology FILE``: as a JSON document without joint states (a
+  topology-only goal, e.g. for ``POST /plans``).
 
 Documents go to ``-o FILE`` or, without it, to stdout.
 """
@@ -25,7 +27,7 @@ from topology.document import ConfigurationDocument, dump_document
 from topology.errors import InputError
 from topology.notation import format_notation
 
-__all__ = ["register", "run_chain", "run_notation", "run_realize", "run_tree"]
+__all__ = ["register", "run_chain", "run_notation", "run_realize", "run_topology", "run_tree"]
 
 
 def register(sub: Any) -> None:
@@ -63,6 +65,12 @@ def register(sub: Any) -> None:
     notation = verbs.add_parser("notation", help="print a file's topology in the notation")
     notation.add_argument("file", metavar="FILE", help="a configuration or topology file")
     notation.set_defaults(func=run_notation)
+    topology = verbs.add_parser(
+        "topology", help="a file's topology as a JSON document without joint states"
+    )
+    topology.add_argument("file", metavar="FILE", help="a configuration or topology file")
+    topology.add_argument("-o", "--output", metavar="OUT", help="file to write (default stdout)")
+    topology.set_defaults(func=run_topology)
 
 
 def _output_and_seed(parser: argparse.ArgumentParser) -> None:
@@ -127,6 +135,13 @@ def run_tree(args: argparse.Namespace) -> int:
     if not branching or any(not 1 <= b <= 3 for b in branching) or len(branching) > 6:
         raise InputError(f"SPEC {args.spec!r}: 1 to 6 levels of 1 to 3 children each")
     return _emit(tree_document(branching), args)
+
+
+def run_topology(args: argparse.Namespace) -> int:
+    document = read_document(args.file)
+    modules = [m.model_copy(update={"slg_deg": None}) for m in document.modules]
+    _write(dump_document(document.model_copy(update={"modules": modules})), args.output)
+    return 0
 
 
 def run_notation(args: argparse.Namespace) -> int:
