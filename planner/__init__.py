@@ -5,22 +5,12 @@ The entry point is :func:`plan` with :class:`PlanOptions`: from a start and a go
 :class:`~topology.plan.PlanDocument`. It raises the planning errors of
 :mod:`topology.errors` (InvalidProblem, NoPlanFound, PlanningTimeout,
 PlanningCancelled). :func:`plan_to_goal` also takes a goal written as a topology alone
-(:mod:`planner.goals`); :func:`realize` finds joint states for a topology
-(:mod:`planner.realize`).
+(:mod:`planner.goals`); :func:`planner.realize.realize` finds joint states for a topology.
 """
 
 from planner.goals import plan_to_goal
 from planner.options import ALL_MODULES, PlanOptions
 from planner.paths import PLANNERS
 from planner.planning import plan
-from planner.realize import RealizeOptions, realize
 
-__all__ = [
-    "ALL_MODULES",
-    "PLANNERS",
-    "PlanOptions",
-    "RealizeOptions",
-    "plan",
-    "plan_to_goal",
-    "realize",
-]
+__all__ = ["ALL_MODULES", "PLANNERS", "PlanOptions", "plan", "plan_to_goal"]

@@ -50,7 +50,7 @@ from kinematics.assembly_validation import assembly_valid, geometry_problems
 from kinematics.constants import CONNECTOR_INDEX, TABLE_I
 from kinematics.constraints import DEFAULT_LIMITS
 from kinematics.module import slg_to_pose
-from planner.collide import PLANNING_BODY, Collider
+from planner.collide import PLANNING_BODY, PLANNING_CLEARANCE_MM, Collider
 from planner.ik import IkOptions, solve_ik
 from planner.margins import N_MARGINS, pose_margins
 from topology.configuration import Configuration, Topology
@@ -69,7 +69,9 @@ _POOL = 512  # candidate shapes drawn per run
 _NEAR_MM = 1.6 * L  # unjoined module centres nearer than this are pushed apart
 _FLOOR_MM = 0.95 * L  # centres of modules not on a dock are kept above this
 _STEPS_PER_MODULE = 8  # placements tried per module (backtracking included)
-_RISE_WEIGHT = 0.2  # per mm the children rise: trees grow up, away from the base
+_RISE_WEIGHT = 2.0  # per mm the children rise: trees grow up, away from the base
+# Two bodies further apart than this between their centres cannot touch.
+_NEIGHBOUR_MM = 2 * PLANNING_BODY.bound_mm + PLANNING_CLEARANCE_MM + 1.0
 _KEEP = 6  # candidates a module keeps for when its children get stuck
 _ROOM_MM = 2.0 * L  # a child's centre is kept this far from every centre fixed so far
 _MARGIN_WEIGHT = 400.0  # mm per rad of a constraint margin short of its target
@@ -340,12 +342,19 @@ def _ranked(
 
 
 def _prefix_free(topo: Topology, placed: list[int], fk: AssemblyPose) -> npt.NDArray[np.bool_]:
-    ids = [topo.module_ids[i] for i in placed]
+    """(B,) True where the last placed module collides with nothing placed.
+
+    Only the modules placed near it are tested (the others were tested before and do
+    not move; beyond ``_NEIGHBOUR_MM`` between centres two bodies cannot touch)."""
+    m = placed[-1]
+    centres = fk.centers_mm[0]
+    near = [p for p in placed if np.linalg.norm(centres[p] - centres[m]) < _NEIGHBOUR_MM]
+    ids = [topo.module_ids[i] for i in near]
     inside = set(ids) | set(topo.dock_ids)
     conns = tuple(c for c in topo.connections if c.a.node in inside and c.b.node in inside)
     sub = Topology(tuple(ids), topo.docks, conns)
     collider = Collider(sub, body=PLANNING_BODY)
-    idx = np.array(placed)
+    idx = np.array(near)
     free: npt.NDArray[np.bool_] = collider.free(
         fk.module_frames[:, idx], fk.connector_frames[:, idx]
     )

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from api.cli._common import print_json
-from api.cli.configfile import read_configuration
+from api.cli.configfile import read_topology
 from topology.canonical import canonical_key, module_mapping
 
 __all__ = ["register", "run_key", "run_same"]
@@ -40,12 +40,12 @@ def register(sub: Any) -> None:
 
 
 def run_key(args: argparse.Namespace) -> int:
-    print(canonical_key(read_configuration(args.file)))
+    print(canonical_key(read_topology(args.file)))
     return 0
 
 
 def run_same(args: argparse.Namespace) -> int:
-    mapping = module_mapping(read_configuration(args.file1), read_configuration(args.file2))
+    mapping = module_mapping(read_topology(args.file1), read_topology(args.file2))
     if args.json:
         print_json({"same": mapping is not None, "mapping": mapping})
     elif mapping is None:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from topology.configuration import Configuration
-from topology.convert import configuration_from_document
+from topology.configuration import Configuration, Topology
+from topology.convert import configuration_from_document, topology_from_document
 from topology.document import ConfigurationDocument, parse_document
 from topology.errors import (
     ConfigurationError,
@@ -15,7 +15,7 @@ from topology.errors import (
 )
 from topology.notation import looks_like_notation, parse_notation
 
-__all__ = ["read_configuration", "read_document"]
+__all__ = ["read_configuration", "read_document", "read_topology"]
 
 
 def read_document(path: str | Path) -> ConfigurationDocument:
@@ -57,3 +57,17 @@ def read_configuration(path: str | Path) -> Configuration:
         return configuration_from_document(document)
     except ConfigurationError as exc:
         raise type(exc)(f"{path}: {exc}", exc.problems) from exc
+
+
+def read_topology(path: str | Path) -> Topology:
+    """Read a configuration or topology file for its topology (joint states not needed).
+
+    Raises:
+        InputError, ConfigurationFormatError: see :func:`read_document`.
+        StructureError: structural problems, all listed.
+    """
+    document = read_document(path)
+    try:
+        return topology_from_document(document)
+    except StructureError as exc:
+        raise StructureError(f"{path}: {exc}", exc.problems) from exc
