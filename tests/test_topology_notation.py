@@ -116,3 +116,43 @@ def test_chains_and_trees_in_one_call() -> None:
     tree = topology_from_document(tree_document([3, 2]))
     assert len(tree.module_ids) == 1 + 3 + 6
     assert max(tree.tree.depth) == 3
+
+
+def test_the_command_line_reads_the_notation_wherever_it_reads_a_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from api.cli.main import main
+
+    goal = tmp_path / "goal.modur"
+    goal.write_text(
+        "dock_R=(196.52,0,0)x(-1,0,0)\n"
+        "dock_P>M_P.D dock_R>M_R.D M_P.A>M_R.A M_P.C>M_C.D~ M_C.C>M_R.B@180\n",
+        encoding="utf-8",
+    )
+    example = str(EXAMPLES / "paper_transition/goal.json")
+    assert main(["topology", "same", str(goal), example]) == 0
+    assert main(["validate", str(goal), "--structure-only"]) == 0
+    capsys.readouterr()
+    assert main(["config", "topology", str(goal)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["modules"] == [{"id": "M_P"}, {"id": "M_R"}, {"id": "M_C"}]
+    assert main(["config", "notation", example]) == 0
+    text = capsys.readouterr().out
+    assert topology_from_document(parse_notation(text)) == topology_from_document(
+        document_from_data(data)
+    )
+
+
+def test_config_chain_and_tree_write_topologies(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from api.cli.main import main
+
+    assert main(["config", "chain", "5", "-o", str(tmp_path / "c.json")]) == 0
+    chain = parse_document((tmp_path / "c.json").read_bytes())
+    assert topology_from_document(chain) == topology_from_document(chain_document(5))
+    assert main(["config", "tree", "3,2"]) == 0
+    tree = parse_document(capsys.readouterr().out)
+    assert len(tree.modules) == 10 and tree.topology_only
+    assert main(["config", "tree", "4"]) == 2
+    assert "SPEC '4': 1 to 6 levels of 1 to 3 children each" in capsys.readouterr().err
