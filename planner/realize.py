@@ -42,22 +42,20 @@ import numpy.typing as npt
 from kinematics._types import FloatArray
 from kinematics.assembly import (
     AssemblyPose,
-    dock_frame,
     forward_kinematics,
     joint_states_from_poses,
 )
 from kinematics.assembly_validation import assembly_valid, geometry_problems
 from kinematics.constants import CONNECTOR_INDEX, TABLE_I
-from kinematics.constraints import DEFAULT_LIMITS
 from kinematics.module import slg_to_pose
 from planner.collide import PLANNING_BODY, PLANNING_CLEARANCE_MM, Collider
 from planner.ik import IkOptions, solve_ik
 from planner.margins import N_MARGINS, pose_margins
+from planner.realize_checks import impossible_reasons
 from topology.configuration import Configuration, Topology
 from topology.convert import topology_from_document
 from topology.document import ConfigurationDocument
 from topology.errors import GeometryError, InputError
-from topology.parts import Port
 
 __all__ = ["RealizeOptions", "realize", "realize_document"]
 
@@ -150,7 +148,7 @@ def realize(
         topology.index_of(m): slg_to_pose(np.asarray(v, dtype=np.float64), _input(topology, m))[0]
         for m, v in (fixed_slg_rad or {}).items()
     }
-    impossible = _impossible(topology)
+    impossible = impossible_reasons(topology)
     if impossible:
         raise GeometryError("the topology cannot be realised", impossible)
     problem = _Problem(
@@ -175,7 +173,8 @@ def realize(
                 continue
         slg = joint_states_from_poses(probe, poses)
         return Configuration(topology, slg, name=name)
-    raise GeometryError("no realisation found", _failure(problem, best, options))
+    timed_out = time.perf_counter() > deadline
+    raise GeometryError("no realisation found", _failure(problem, best, options, timed_out))
 
 
 def realize_document(
@@ -199,55 +198,6 @@ def realize_document(
 
 def _input(topology: Topology, module_id: str) -> str:
     return topology.input_connector(module_id) or "D"
-
-
-# --------------------------------------------------------------------- quick checks
-def _impossible(topology: Topology) -> list[str]:
-    """Reasons no joint state can work, found from the structure and the docks alone."""
-    reasons = []
-    tree = topology.tree
-    for m in tree.order:
-        if tree.parent_module[m] >= 0:
-            continue
-        port = tree.parent_port[m]
-        assert port is not None
-        frame = dock_frame(topology.dock(port.node))
-        centre_z = float(frame[2, 3] + L * frame[2, 2])
-        if centre_z < 0.5 * L:
-            reasons.append(
-                f"module {topology.module_ids[m]!r} on dock {port.node!r}: its centre would "
-                f"be at z = {centre_z:.1f} mm, its body below the base plane (constraint "
-                "below_base_plane)"
-            )
-    span = 2 * L * math.sin(DEFAULT_LIMITS.delta_max_rad / 2)  # face to face across one
-    for k in tree.off_tree:
-        conn = topology.connections[k]
-        roots = [_root(topology, p) for p in conn.ports]
-        if roots[0][0] == roots[1][0]:
-            continue
-        a, b = (dock_frame(topology.dock(r[0]))[:3, 3] for r in roots)
-        gap = float(np.linalg.norm(a - b))
-        count = roots[0][1] + roots[1][1]
-        if gap > count * span:
-            reasons.append(
-                f"loop {conn.a} - {conn.b} cannot close: docks {roots[0][0]!r} and "
-                f"{roots[1][0]!r} are {gap:.1f} mm apart, more than the {count} module(s) "
-                f"between them reach ({count * span:.1f} mm)"
-            )
-    return reasons
-
-
-def _root(topology: Topology, port: Port) -> tuple[str, int]:
-    """The dock a port hangs from on the tree, and the modules from it to the port."""
-    if port.is_dock:
-        return port.node, 0
-    tree = topology.tree
-    m, count = topology.index_of(port.node), 1
-    while tree.parent_module[m] >= 0:
-        m, count = tree.parent_module[m], count + 1
-    root = tree.parent_port[m]
-    assert root is not None
-    return root.node, count
 
 
 # --------------------------------------------------------------------- growing
@@ -460,9 +410,14 @@ def _closure_residual(topo: Topology, fk: AssemblyPose, off_tree: tuple[int, ...
 
 
 def _failure(
-    problem: _Problem, best: tuple[float, FloatArray] | None, options: RealizeOptions
+    problem: _Problem,
+    best: tuple[float, FloatArray] | None,
+    options: RealizeOptions,
+    timed_out: bool,
 ) -> list[str]:
     tries = f"{options.attempts} attempt(s) with seed {options.seed}"
+    if timed_out:
+        tries = f"the time limit of {options.time_limit_s:g} s (seed {options.seed})"
     if best is None:
         return [
             f"no collision-free placement of the modules was found in {tries}: the "
