@@ -21,6 +21,7 @@ def _command_modules() -> list[ModuleType]:
     # dependencies (OMPL, FastAPI) load only when that command runs.
     from api.cli import (
         cmd_batch,
+        cmd_config,
         cmd_demo,
         cmd_execute,
         cmd_experiment,
@@ -41,6 +42,7 @@ def _command_modules() -> list[ModuleType]:
         cmd_validate,
         cmd_fk,
         cmd_topology,
+        cmd_config,
         cmd_workspace,
         cmd_plan,
         cmd_batch,

@@ -236,21 +236,25 @@ def _plan_document(plan: dict[str, Any]) -> PlanDocument:
         raise ReplayError(f"the stored plan is not a plan document: {exc}") from exc
 
 
-def goal_joint_states(options: dict[str, Any]) -> tuple[str, ...]:
-    """The goal joint states a request's options ask for, in the library's spelling."""
+def goal_joint_states(options: dict[str, Any], plan: PlanDocument | None = None) -> tuple[str, ...]:
+    """The goal joint states a request's options ask for, in the library's spelling; when
+    they do not say, what the plan claims (a topology-only goal: none)."""
     from planner import ALL_MODULES
 
     wanted = options.get("goal_joint_states")
+    if wanted is None and plan is not None and plan.goal_match is not None:
+        wanted = plan.goal_match.joint_states
     return ALL_MODULES if wanted is None else tuple(wanted)
 
 
 def _replay(plan: dict[str, Any], options: dict[str, Any]) -> ReplayReport:
     from kinematics.replay import replay
 
+    document = _plan_document(plan)
     return replay(
-        _plan_document(plan),
+        document,
         up_to_renaming=options.get("match", "renaming") == "renaming",
-        goal_joint_states=goal_joint_states(options),
+        goal_joint_states=goal_joint_states(options, document),
     )
 
 

@@ -70,11 +70,12 @@ def plan_job(
     """
     from api.service.core import configuration
     from api.service.schemas import plan_options
-    from planner import plan
+    from planner import plan_to_goal
+    from topology.document import ConfigurationDocument
 
-    document = plan(
+    document = plan_to_goal(  # a topology-only goal is realised first
         configuration(start),
-        configuration(goal),
+        ConfigurationDocument.model_validate(goal),
         plan_options(options),
         should_stop=should_stop,
         progress=progress,

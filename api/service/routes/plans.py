@@ -27,6 +27,9 @@ SSE_RESPONSE: dict[int | str, dict[str, Any]] = {
 }
 
 
+_TOPOLOGY_ONLY = "missing_joint_state"
+
+
 async def _resolve(
     service: Service, ref: dict[str, Any] | str, where: str, errors: list[ProblemItem]
 ) -> dict[str, Any] | None:
@@ -38,6 +41,8 @@ async def _resolve(
         configuration: dict[str, Any] = row["configuration"]
         return configuration
     check = await service.check(ref)
+    if where == "goal" and check.errors and {e.code for e in check.errors} == {_TOPOLOGY_ONLY}:
+        return check.configuration  # a topology-only goal: matched by its topology
     for e in check.errors:
         errors.append(
             item([where], e.detail, e.code).model_copy(
