@@ -149,7 +149,7 @@ def solve(name: str, start: dict[str, Any], goal: dict[str, Any], options: Any) 
     ``"violated"`` or ``None`` when there is no plan.
     """
     from kinematics.replay import replay
-    from planner import plan
+    from planner import plan_to_goal
     from topology.convert import configuration_from_document
     from topology.document import document_from_data
     from topology.errors import ConfigurationError, InvalidProblem, NoPlanFound, PlanningTimeout
@@ -161,7 +161,8 @@ def solve(name: str, start: dict[str, Any], goal: dict[str, Any], options: Any) 
     out.update(steps=None, motion_s=None, error=None)
     t0 = time.monotonic()
     try:
-        document = plan(configuration(start), configuration(goal), options)
+        # a topology-only goal is realised first (planner.goals)
+        document = plan_to_goal(configuration(start), document_from_data(goal), options)
     except (InvalidProblem, InputError, ConfigurationError) as exc:
         return {**out, "status": "invalid", "time_s": time.monotonic() - t0, "error": str(exc)}
     except (NoPlanFound, PlanningTimeout) as exc:

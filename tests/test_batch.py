@@ -28,8 +28,8 @@ def _modur(*args: str, cwd: Path = ROOT, timeout: float = 600) -> subprocess.Com
 
 
 def _folder(tmp: Path) -> Path:
-    """Two problems in sub-folders: the paper's transition and its reverse... and a folder
-    without a goal, which is not a problem."""
+    """Two problems in sub-folders, the paper's transition and a chain's end moved to a
+    sibling (a topology-only goal), and a folder without a goal, which is not a problem."""
     problems = tmp / "problems"
     paper = EXAMPLES / "paper_transition"
     for name, start, goal in (
@@ -43,6 +43,11 @@ def _folder(tmp: Path) -> Path:
         (problems / name).mkdir(parents=True)
         shutil.copy(start, problems / name / "start.json")
         shutil.copy(goal, problems / name / "goal.json")
+    # the sibling's goal as a person writes it: its topology alone, no joint states
+    goal = json.loads((problems / "sibling" / "goal.json").read_text())
+    for module in goal["modules"]:
+        del module["slg_deg"]
+    (problems / "sibling" / "goal.json").write_text(json.dumps(goal))
     (problems / "notes").mkdir()
     (problems / "notes" / "start.json").write_text("{}")
     return problems
