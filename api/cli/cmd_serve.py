@@ -48,7 +48,18 @@ def register(sub: Any) -> None:
         metavar="H",
         help="a host name clients may use besides loopback and --host (repeatable)",
     )
-    p.add_argument("--workers", type=int, default=1, help="planning processes (%(default)s)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="planning processes, or jobs at once on --dask (%(default)s)",
+    )
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run every planning job on this Dask scheduler (tcp://host:8786) instead of "
+        "local processes (docs/scaling.md)",
+    )
     p.add_argument(
         "--time-limit",
         type=float,
@@ -98,6 +109,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         sim_modules=parse_module_list(args.sim) if args.sim else (),
         hardware=parse_ports(args.ports) if args.ports else {},
         workers=args.workers,
+        dask=args.dask,
         **({} if args.time_limit is None else {"default_time_limit_s": args.time_limit}),
         max_time_limit_s=max(3600.0, args.time_limit or 0.0),
         allowed_hosts=tuple(args.allowed_host),

@@ -181,14 +181,15 @@ def _start_parts(
     interrupted = manager.recover()
     if interrupted:
         _log.info("executions interrupted by the restart: %s", ", ".join(interrupted))
-    jobs = PlanningJobs(
-        store,
-        hub,
-        planner.plan,
-        workers=settings.workers,
-        max_attempts=settings.max_attempts,
-        warm_up=planner.warm_up,
-    )
+    kw: dict[str, Any] = {"workers": settings.workers, "max_attempts": settings.max_attempts}
+    if settings.dask:
+        from api.service.dask_jobs import DaskPlanningJobs
+
+        jobs: PlanningJobs = DaskPlanningJobs(
+            store, hub, planner.plan, address=settings.dask, warm_up=planner.warm_up, **kw
+        )
+    else:
+        jobs = PlanningJobs(store, hub, planner.plan, warm_up=planner.warm_up, **kw)
     jobs.start()
     return Service(settings, store, hub, jobs, manager, robot, PlanWriter(store))
 

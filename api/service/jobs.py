@@ -101,15 +101,42 @@ def _run_job(
     goal: dict[str, Any],
     options: dict[str, Any],
 ) -> dict[str, Any]:
-    """Runs in a worker process: one planning call, its outcome as plain data."""
+    """Runs in a worker process of the local pool: one planning call, as plain data."""
+    # The flag is reset by the service when it submits the job, never here: a cancel
+    # may arrive before this process picks the job up.
+    return run_planning(
+        plan_fn,
+        plan_id,
+        start,
+        goal,
+        options,
+        cancelled=lambda: bool(_flags[slot]),
+        send=_progress.put,
+        worker=f"local:{os.getpid()}",
+    )
+
+
+def run_planning(
+    plan_fn: PlanFunction,
+    plan_id: str,
+    start: dict[str, Any],
+    goal: dict[str, Any],
+    options: dict[str, Any],
+    *,
+    cancelled: Callable[[], bool],
+    send: Callable[[tuple[str, dict[str, Any]]], None],
+    worker: str,
+) -> dict[str, Any]:
+    """One planning call wherever it runs (a local process or a cluster worker): stops
+    when ``cancelled()`` or at the hard deadline, sends ``(plan_id, report)`` progress
+    through ``send`` at most every :data:`PROGRESS_INTERVAL_S`, and returns the outcome
+    as plain data; the plan's ``stats`` say where it ran (``"worker"``)."""
     t0 = time.monotonic()
     deadline = t0 + hard_deadline_s(float(options["time_limit_s"]))
     last_sent = [0.0]
-    # The flag is reset by the service when it submits the job, never here: a cancel
-    # may arrive before this process picks the job up.
 
     def should_stop() -> bool:
-        return bool(_flags[slot]) or time.monotonic() > deadline
+        return cancelled() or time.monotonic() > deadline
 
     def progress(report: dict[str, Any]) -> None:
         now = time.monotonic()
@@ -117,12 +144,12 @@ def _run_job(
             last_sent[0] = now
             data = _sanitize(dict(report))
             data["elapsed_s"] = round(now - t0, 3)
-            _progress.put((plan_id, data))
+            send((plan_id, data))
 
     try:
         plan = plan_fn(start, goal, options, should_stop=should_stop, progress=progress)
     except PlanningCancelled as exc:
-        if _flags[slot]:
+        if cancelled():
             return {"status": "cancelled", "error": problem_from_error(exc)}
         late = PlanningTimeout(
             f"the planner ran past its time limit of {options['time_limit_s']:g} s"
@@ -136,6 +163,8 @@ def _run_job(
     elapsed = time.monotonic() - t0
     stats = dict(plan.get("stats") or {})
     stats.setdefault("time_s", round(elapsed, 4))
+    stats["worker"] = worker
+    plan["stats"] = stats
     return {"status": "succeeded", "plan": plan, "stats": stats, "elapsed_s": elapsed}
 
 
@@ -154,8 +183,8 @@ def _internal(detail: str) -> dict[str, Any]:
 class _Running:
     plan_id: str
     slot: int
-    future: Future[dict[str, Any]]
-    pool: ProcessPoolExecutor
+    future: Future[dict[str, Any]]  # or a Dask future: done(), result(timeout)
+    pool: ProcessPoolExecutor | None  # None on a cluster
     deadline_s: float
 
 
@@ -191,6 +220,9 @@ class PlanningJobs:
     # -------------------------------------------------------------- control
     def start(self) -> None:
         self._pool = self._new_pool()
+        self._start_threads()
+
+    def _start_threads(self) -> None:
         for target, name in ((self._dispatch, "dispatch"), (self._drain, "progress")):
             thread = threading.Thread(target=target, name=f"modur-jobs-{name}", daemon=True)
             thread.start()
@@ -225,7 +257,7 @@ class PlanningJobs:
         with self._lock:
             job = self._running.get(plan_id)
             if job is not None:
-                self._flags[job.slot] = 1
+                self._ask_to_stop(job)
                 return "running"
         plan = self._store.get_plan(plan_id)
         if plan is None:
@@ -240,12 +272,21 @@ class PlanningJobs:
         with self._lock:
             self._stopping = True
             for job in self._running.values():
-                self._flags[job.slot] = 1
+                self._ask_to_stop(job)
             self._lock.notify_all()
         deadline = time.monotonic() + timeout_s
         for job in list(self._running.values()):
             with contextlib.suppress(Exception):
                 job.future.result(timeout=max(0.0, deadline - time.monotonic()))
+        self._shut_down_workers()
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+
+    def _ask_to_stop(self, job: _Running) -> None:
+        """Ask a running planner to stop (it reads its flag between two expansions)."""
+        self._flags[job.slot] = 1
+
+    def _shut_down_workers(self) -> None:
         if self._pool is not None:
             stuck = any(not job.future.done() for job in self._running.values())
             processes = list(getattr(self._pool, "_processes", {}).values())
@@ -253,8 +294,12 @@ class PlanningJobs:
             for process in processes if stuck else ():
                 process.terminate()  # a planner that ignored its stop flag
         self._progress.put(None)
-        for thread in self._threads:
-            thread.join(timeout=2.0)
+
+    def _next_progress(self, timeout_s: float) -> tuple[str, dict[str, Any]] | None:
+        """The next progress report from a worker; ``queue.Empty`` after ``timeout_s``,
+        ``None`` when the workers are gone."""
+        item: tuple[str, dict[str, Any]] | None = self._progress.get(timeout=timeout_s)
+        return item
 
     # ------------------------------------------------------------- dispatch
     def _free_slot(self) -> int | None:
@@ -304,7 +349,7 @@ class PlanningJobs:
         now = time.monotonic()
         for job in self._running.values():
             if now > job.deadline_s and not job.future.done():
-                self._flags[job.slot] = 1
+                self._ask_to_stop(job)
                 err = PlanningTimeout("the planner did not stop at its time limit")
                 if self._store.finish_plan(job.plan_id, "failed", error=problem_from_error(err)):
                     self._hub.notify(f"plan:{job.plan_id}")
@@ -357,7 +402,7 @@ class PlanningJobs:
     def _drain(self) -> None:
         while True:
             try:
-                item = self._progress.get(timeout=1.0)
+                item = self._next_progress(1.0)
             except queue.Empty:
                 if self._stopping:
                     return

@@ -75,7 +75,10 @@ class ServiceSettings:
         sim_modules: module ids of simulated devices to serve; empty with no
             ``hardware`` means the paper's example modules.
         hardware: module id -> serial port of a real device.
-        workers: planning processes (at least 1).
+        workers: planning processes (at least 1); with ``dask`` the jobs in flight at
+            once on the cluster.
+        dask: address of a Dask scheduler that runs every planning job instead of the
+            local process pool (``modur serve --dask``); ``None``: the local pool.
         default_time_limit_s, max_time_limit_s: a plan request's time limit when it
             names none (``planner.PlanOptions``' default unless set), and the largest
             it may name.
@@ -94,6 +97,7 @@ class ServiceSettings:
     sim_modules: tuple[str, ...] = ()
     hardware: dict[str, str] = field(default_factory=dict)
     workers: int = 1
+    dask: str | None = None
     default_time_limit_s: float = 60.0
     max_time_limit_s: float = 3600.0
     max_attempts: int = 2
