@@ -8,6 +8,7 @@ failure reads NaN, never an old angle.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -18,15 +19,26 @@ from kinematics.calibration import SlgCalibration
 from kinematics.constants import SLG_NAMES
 from topology.errors import DeviceFault, ProtocolError, SensorFault
 
-from .codes import MOTOR_COUNT, SLG_COUNT, ConnectorPhase, Direction, Fault, SensorStatus
+from .codes import (
+    FAULTS_DEFINED,
+    MOTOR_COUNT,
+    NO_SLG,
+    SLG_COUNT,
+    ConnectorPhase,
+    Direction,
+    Fault,
+    SensorStatus,
+)
 from .link import Link
 from .messages import (
     ClearFaults,
     ConnectorAction,
     ConnectorCommand,
     Drive,
+    Halt,
     Nack,
     ReadState,
+    Segment,
     State,
     Stop,
 )
@@ -43,6 +55,12 @@ def raw_to_sensed_rad(raw: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.asarray(raw, dtype=np.float64) * (2.0 * math.pi / _COUNTS_PER_TURN)
 
 
+def sensed_rad_to_raw(sensed_rad: npt.ArrayLike) -> tuple[int, ...]:
+    """delta_s in rad to the nearest AS5600 counts (0..4095)."""
+    counts = np.round(np.asarray(sensed_rad, dtype=np.float64) * (_COUNTS_PER_TURN / (2 * math.pi)))
+    return tuple(int(c) % _COUNTS_PER_TURN for c in counts)
+
+
 @dataclass(frozen=True)
 class Reading:
     """One READ_STATE, interpreted. ``slg_rad`` is NaN where ``status`` is not OK."""
@@ -54,6 +72,14 @@ class Reading:
     faults: Fault
     phases: tuple[ConnectorPhase, ...]
     motors_on: int
+    queued: int = 0
+    """Setpoint segments queued on the module (the active one included)."""
+    fault_slg: int = NO_SLG
+    """The SLG of a latched STALL or SENSOR fault (0xFF: none)."""
+    uptime_ms: int = 0
+    loops: int = 0
+    rx_overruns: int = 0
+    rejected: int = 0
 
     def require_sensors(self, indices: Sequence[int]) -> None:
         """Raise :class:`SensorFault` naming every needed SLG whose sensor failed."""
@@ -75,6 +101,9 @@ class ModuleClient:
         self.link = link
         self.calibration = calibration or SlgCalibration()
         self._read_seq: int | None = None
+        self._clock: deque[tuple[float, float]] = deque(maxlen=32)  # (round trip, offset)
+        self._segment_id = 0
+        self._last_t1_ms = 0
 
     @property
     def module_id(self) -> str:
@@ -104,6 +133,8 @@ class ModuleClient:
         return self.finish_read()
 
     def _interpret(self, state: State) -> Reading:
+        sent, received = self.link.stats.last_exchange
+        self._clock.append((received - sent, state.uptime_ms / 1000.0 - (sent + received) / 2))
         status = tuple(s.status for s in state.sensors)
         raw = np.array([s.raw if s.ok else 0 for s in state.sensors], dtype=float)
         slg = self.calibration.actual_from_sensed(raw_to_sensed_rad(raw))
@@ -116,7 +147,52 @@ class ModuleClient:
             state.faults,
             state.phases,
             state.motors_on,
+            state.queued,
+            state.fault_slg,
+            state.uptime_ms,
+            state.loops,
+            state.rx_overruns,
+            state.rejected,
         )
+
+    # ------------------------------------------------------- device time
+    def device_ms(self, host_s: float) -> int:
+        """The module's clock (ms since its reset) at host time ``host_s``.
+
+        Estimated from the STATE replies: the uptime they carry against the middle
+        of their round trip, from the recent reply with the shortest round trip.
+
+        Raises:
+            DeviceFault: no STATE was read yet.
+        """
+        if not self._clock:
+            raise DeviceFault(f"{self.link.name}: the module's clock is unknown (no STATE yet)")
+        offset = min(self._clock)[1]
+        return max(0, round((host_s + offset) * 1000.0))
+
+    # ------------------------------------------------------ streaming
+    def segment(self, t0_s: float, t1_s: float, mask: int, target_rad: npt.ArrayLike) -> Segment:
+        """The SEGMENT for host times ``t0_s``..``t1_s`` towards calibrated angles."""
+        self._segment_id = (self._segment_id + 1) & 0xFFFF
+        raw = sensed_rad_to_raw(self.calibration.sensed_from_actual(target_rad))
+        # The clock estimate may move by a millisecond between two segments: they
+        # must still join without overlapping.
+        t0_ms = max(self.device_ms(t0_s), self._last_t1_ms)
+        t1_ms = max(self.device_ms(t1_s), t0_ms + 1)
+        self._last_t1_ms = t1_ms
+        return Segment(self._segment_id, t0_ms, t1_ms, mask, raw)
+
+    def begin_segment(self, segment: Segment) -> int:
+        return self.link.send(segment)
+
+    def finish_segment(self, seq: int) -> Nack | None:
+        """The NACK if the module refused the segment, else None."""
+        reply = self.link.collect(seq)
+        return reply if isinstance(reply, Nack) else None
+
+    def halt(self) -> None:
+        """Empty the module's setpoint queue: every tracked motor off."""
+        self.link.command(Halt())
 
     # ------------------------------------------------------------ driving
     def begin_drive(self, entries: Sequence[DriveEntry]) -> int:
@@ -141,7 +217,7 @@ class ModuleClient:
         """STOP: every relay open, sequences aborted, ESTOP latched."""
         self.link.command(Stop())
 
-    def clear_faults(self, mask: Fault = Fault.DEADMAN | Fault.ESTOP) -> Fault:
+    def clear_faults(self, mask: Fault = FAULTS_DEFINED) -> Fault:
         self.link.command(ClearFaults(mask))
         return self.link.faults  # what the ACK says is still latched
 

@@ -1,4 +1,4 @@
-"""Numbers of the MODUR bridge protocol version 1: message types and code tables.
+"""Numbers of the MODUR bridge protocol version 2: message types and code tables.
 
 docs/protocol.md, sections 4 and 7, is the specification.
 """
@@ -9,12 +9,24 @@ import enum
 
 __all__ = [
     "CONNECTOR_COUNT",
+    "CONTROL_PERIOD_MS",
+    "DEADMAN_MS",
+    "FAULTS_DEFINED",
+    "HORIZON_MS",
     "HOST_COMMANDS",
     "MAX_CONNECTOR_PHASE_MS",
     "MAX_DRIVE_MS",
     "MAX_ID_LENGTH",
+    "MAX_RATE_COUNTS_PER_S",
     "MOTOR_COUNT",
+    "NO_SLG",
+    "PLAUSIBLE_MARGIN_COUNTS",
+    "QUEUE_SLOTS",
     "SLG_COUNT",
+    "STALL_MS",
+    "STALL_STEP_COUNTS",
+    "START_COUNTS",
+    "STOP_COUNTS",
     "ConnectorAction",
     "ConnectorPhase",
     "Direction",
@@ -33,6 +45,26 @@ MOTOR_COUNT = SLG_COUNT + CONNECTOR_COUNT
 MAX_DRIVE_MS = 2000
 MAX_CONNECTOR_PHASE_MS = 5000
 MAX_ID_LENGTH = 16
+# Version 2: the module tracks streamed setpoint segments itself (docs/protocol.md,
+# "Setpoint streaming"). The C firmware has the same numbers in codec/protocol.h.
+HORIZON_MS = 1500
+"""A segment must end within this long of its receipt; the dead-man's silence too."""
+DEADMAN_MS = HORIZON_MS
+QUEUE_SLOTS = 16
+CONTROL_PERIOD_MS = 10
+START_COUNTS = 3
+"""The tracker starts a motor when the error exceeds this many LSB (0.26 deg)..."""
+STOP_COUNTS = 1
+"""...and stops it when the error is this small or has changed sign."""
+MAX_RATE_COUNTS_PER_S = 400
+"""Faster than any SLG moves (a 12 deg/s drive is 137 LSB/s; an SLG without motor
+follows the linkage, faster): a larger jump is implausible."""
+PLAUSIBLE_MARGIN_COUNTS = 8
+"""Noise allowance on top of the rate bound (noise is about 1 LSB)."""
+STALL_MS = 120
+"""Energised this long without STALL_STEP_COUNTS of progress: stalled or stuck."""
+STALL_STEP_COUNTS = 4
+NO_SLG = 0xFF
 
 
 class MsgType(enum.IntEnum):
@@ -46,6 +78,8 @@ class MsgType(enum.IntEnum):
     STOP = 0x10
     DRIVE = 0x11
     CONNECTOR = 0x12
+    SEGMENT = 0x13
+    HALT = 0x14
     ACK = 0x80
     NACK = 0x81
     HELLO = 0x82
@@ -63,6 +97,7 @@ class NackReason(enum.IntEnum):
     VERSION = 0x06
     NO_MOTOR = 0x07
     BUSY = 0x08
+    LATE = 0x09
 
 
 class Fault(enum.IntFlag):
@@ -71,6 +106,13 @@ class Fault(enum.IntFlag):
     NONE = 0
     DEADMAN = 0x0001
     ESTOP = 0x0002
+    STALL = 0x0004
+    """A tracked SLG was energised for STALL_MS without progress (motor or sensor)."""
+    SENSOR = 0x0008
+    """A tracked SLG's sensor failed or gave three implausible readings in a row."""
+
+
+FAULTS_DEFINED = Fault.DEADMAN | Fault.ESTOP | Fault.STALL | Fault.SENSOR
 
 
 class ResetCause(enum.IntFlag):
@@ -115,6 +157,7 @@ class SensorStatus(enum.IntEnum):
     MAGNET_WEAK = 4
     MAGNET_STRONG = 5
     NOT_FITTED = 6
+    IMPLAUSIBLE = 7
 
 
 class EventCode(enum.IntEnum):
@@ -131,6 +174,8 @@ HOST_COMMANDS = frozenset(
         MsgType.STOP,
         MsgType.DRIVE,
         MsgType.CONNECTOR,
+        MsgType.SEGMENT,
+        MsgType.HALT,
     }
 )
 _FIXED_SIZES = {
@@ -141,6 +186,8 @@ _FIXED_SIZES = {
     MsgType.STOP: 0,
     MsgType.DRIVE: 3 * SLG_COUNT,
     MsgType.CONNECTOR: 8,
+    MsgType.SEGMENT: 23,
+    MsgType.HALT: 0,
 }
 
 

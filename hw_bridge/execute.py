@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import enum
-import functools
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -44,9 +43,10 @@ from topology.units import deg_to_rad, rad_to_deg
 from .client import ModuleClient, Reading
 from .codes import Fault
 from .connectors import ConnectorTimes, run_connector_sequence
-from .control import StopRequested, read_all, run_loop
-from .hapid import DEFAULT_HAPID, HapidRun, HapidSettings, slgs_of_connector
+from .control import StopRequested, read_all
+from .hapid import DEFAULT_HAPID, HapidSettings, local_input_for, slgs_of_connector
 from .plan_input import ExecutablePlan
+from .stream import DEFAULT_STREAM, ModuleStream, StreamSettings, stream_motion
 from .transport import Clock, RealClock
 
 __all__ = [
@@ -75,6 +75,7 @@ class ExecutionSettings:
     """Largest difference between a measured and the plan's start angle."""
     tick_s: float = 0.02
     hapid: HapidSettings = DEFAULT_HAPID
+    stream: StreamSettings = DEFAULT_STREAM
     motion: MotionModel = DEFAULT_MOTION
     connector_times: ConnectorTimes = field(default_factory=ConnectorTimes)
 
@@ -264,32 +265,50 @@ class PlanExecutor:
         )
         connectors = self._local_connectors(step) if step.control == "local" else {}
         n = len(step.waypoints)
-        for w, waypoint in enumerate(step.waypoints):
-            runs = {
-                mid: HapidRun(
-                    mid,
-                    self._last[mid].slg_rad,
-                    deg_to_rad(np.array(angles, dtype=float)),
-                    fitted=self.clients[mid].fitted[:6],
-                    control="local" if mid in connectors else "global",
-                    connector=connectors.get(mid),
-                    final=w == n - 1,
-                    settings=self.settings.hapid,
-                    motion=self.settings.motion,
-                )
-                for mid, angles in waypoint.slg_deg.items()
-            }
-            run_loop(
-                self.clients,
-                runs,
-                clock=self.clock,
-                tick_s=self.settings.tick_s,
-                should_stop=self._should_stop,
-                on_tick=functools.partial(self._tick, step=i, waypoint=w, of=n),
+        moving = sorted(self._moving(step))
+        self._last = read_all(self.clients)  # also the modules' clocks, for the schedule
+        t_start = self.clock.now() + self.settings.stream.lead_s
+        streams = {}
+        for mid in moving:
+            goals = [
+                deg_to_rad(np.array(w.slg_deg[mid], dtype=float))
+                for w in step.waypoints
+                if mid in w.slg_deg
+            ]
+            fitted = self.clients[mid].fitted[:6]
+            connector = connectors.get(mid)
+            slgs = range(6) if connector is None else slgs_of_connector(connector)
+            streams[mid] = ModuleStream(
+                self.clients[mid],
+                self._last[mid].slg_rad,
+                goals,
+                tuple(i for i in slgs if fitted[i]),
+                "D" if connector is None else local_input_for(connector),
+                t_start,
+                hapid=self.settings.hapid,
+                motion=self.settings.motion,
+                settings=self.settings.stream,
             )
-        moving = self._moving(step)
+            if connector is None:
+                self._last[mid].require_sensors(range(6))
+
+        def tick(readings: dict[str, Reading]) -> None:
+            waypoint = min((st.waypoint for st in streams.values()), default=0)
+            self._tick(readings, step=i, waypoint=waypoint, of=n)
+
+        stream_motion(
+            self.clients,
+            streams,
+            clock=self.clock,
+            should_stop=self._should_stop,
+            on_tick=tick,
+            settings=self.settings.stream,
+        )
         self._record(
-            "motion_done", i, slg_deg=self._measured(moving), unfold_rms_deg=self._unfold(moving)
+            "motion_done",
+            i,
+            slg_deg=self._measured(set(moving)),
+            unfold_rms_deg=self._unfold(set(moving)),
         )
         times = self.settings.connector_times
         if step.connect is not None:

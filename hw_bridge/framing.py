@@ -39,7 +39,7 @@ __all__ = [
     "encode_frame",
 ]
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 HEADER_SIZE = 3
 CRC_SIZE = 2
 MIN_BODY_SIZE = HEADER_SIZE + CRC_SIZE

@@ -38,6 +38,8 @@ class LinkSettings:
     retries: int = 4
     boot_timeout_s: float = 3.0
     keepalive_s: float = 0.100
+    max_latency_s: float = 0.250
+    """A reply slower than this (from the first transmission) makes the link slow."""
 
 
 DEFAULT_LINK_SETTINGS = LinkSettings()
@@ -53,6 +55,17 @@ class LinkStats:
     stale_replies: int = 0
     events: list[Event] = field(default_factory=list)
     sent: deque[tuple[int, int]] = field(default_factory=lambda: deque(maxlen=10_000))
+    latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=200))
+    """Per reply: the time from the command's first transmission to its reply."""
+    last_exchange: tuple[float, float] = (0.0, 0.0)
+    """Host times of the last reply's transmission (the latest one) and receipt."""
+
+    def latency_ms(self) -> float | None:
+        """The median of the recent round trips, in ms (None before any reply)."""
+        if not self.latencies_s:
+            return None
+        ordered = sorted(self.latencies_s)
+        return 1000.0 * ordered[len(ordered) // 2]
 
 
 @dataclass
@@ -63,6 +76,11 @@ class _Pending:
     sent_at: float
     attempts: int = 1
     payload: bytes = b""
+    first_sent_at: float = -1.0
+
+    def __post_init__(self) -> None:
+        if self.first_sent_at < 0:
+            self.first_sent_at = self.sent_at
 
 
 class Link:
@@ -193,6 +211,9 @@ class Link:
                             pending = self._resync(pending)
                             seq = pending.seq
                             continue
+                        now = self.clock.now()
+                        self.stats.latencies_s.append(now - pending.first_sent_at)
+                        self.stats.last_exchange = (pending.sent_at, now)
                         return reply
                     wait = pending.sent_at + self.settings.ack_timeout_s - self.clock.now()
                     if wait <= 0:
@@ -304,11 +325,26 @@ class Link:
         return self.clock.now() - self._last_tx
 
     # --------------------------------------------------------- internals
+    def check_latency(self) -> None:
+        """Raise :class:`LinkError` naming this link if its last reply was too slow."""
+        if not self.stats.latencies_s:
+            return
+        last = self.stats.latencies_s[-1]
+        if last > self.settings.max_latency_s:
+            raise LinkError(
+                f"{self.name}: the link is too slow: a reply took {1000 * last:.0f} ms "
+                f"(median {self.stats.latency_ms():.0f} ms, limit "
+                f"{1000 * self.settings.max_latency_s:.0f} ms); the module itself was not blamed"
+            )
+
     def _retransmit(self, pending: _Pending) -> None:
         if pending.attempts > self.settings.retries:
+            median = self.stats.latency_ms()
+            lately = "" if median is None else f"; its replies took {median:.0f} ms lately"
             raise LinkError(
                 f"{self.name}: no reply to {MsgType(pending.type).name} (seq {pending.seq}) "
-                f"after {pending.attempts} transmissions"
+                f"after {pending.attempts} transmissions: the link to this module is slow or "
+                f"lossy{lately}"
             )
         pending.attempts += 1
         pending.sent_at = self.clock.now()
@@ -325,9 +361,16 @@ class Link:
         frames = self._decoder.feed(data) if data else []
         for frame in frames:
             if frame.version != PROTOCOL_VERSION:
+                older = frame.version < PROTOCOL_VERSION
+                advice = (
+                    "; its firmware is older than this host's and must be updated "
+                    "(protocol version 2 streams setpoints to the module)"
+                    if older
+                    else "; this host is older than the module's firmware"
+                )
                 raise VersionMismatch(
                     f"{self.name}: the device speaks protocol version {frame.version}, "
-                    f"this host speaks version {PROTOCOL_VERSION}"
+                    f"this host speaks version {PROTOCOL_VERSION}{advice}"
                 )
             if frame.type == MsgType.HELLO:
                 message = self._decode(frame)
@@ -365,7 +408,9 @@ class Link:
         if isinstance(message, Ack | Nack | State):
             self.faults = message.faults
         if isinstance(message, Nack) and message.reason == NackReason.VERSION:
-            raise VersionMismatch(f"{self.name}: the device refused protocol version 1")
+            raise VersionMismatch(
+                f"{self.name}: the device refused protocol version {PROTOCOL_VERSION}"
+            )
         return message
 
     def _check_reboot(self) -> None:

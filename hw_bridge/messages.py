@@ -1,4 +1,4 @@
-"""Messages of the MODUR bridge protocol version 1: types, codes and payload layouts.
+"""Messages of the MODUR bridge protocol version 2: types, codes and payload layouts.
 
 Sans-I/O like :mod:`hw_bridge.framing`. Multi-byte fields are little-endian (the
 AVR's order), the frame CRC included. ``docs/protocol.md`` is the
@@ -15,10 +15,12 @@ from topology.errors import ProtocolError
 
 from .codes import (
     CONNECTOR_COUNT,
+    FAULTS_DEFINED,
     MAX_CONNECTOR_PHASE_MS,
     MAX_DRIVE_MS,
     MAX_ID_LENGTH,
     MOTOR_COUNT,
+    NO_SLG,
     SLG_COUNT,
     ConnectorAction,
     ConnectorPhase,
@@ -48,6 +50,7 @@ __all__ = [
     "Event",
     "EventCode",
     "Fault",
+    "Halt",
     "Hello",
     "Info",
     "Message",
@@ -58,6 +61,7 @@ __all__ = [
     "Ping",
     "ReadState",
     "ResetCause",
+    "Segment",
     "SensorReading",
     "SensorStatus",
     "SetId",
@@ -165,6 +169,35 @@ class ConnectorCommand:
 
 
 @dataclass(frozen=True, slots=True)
+class Segment:
+    """A setpoint segment: from ``t0_ms`` to ``t1_ms`` (device clock) the SLGs of
+    ``mask`` are driven towards ``target`` (AS5600 RAW ANGLE counts, SLG order)."""
+
+    TYPE = MsgType.SEGMENT
+    segment_id: int
+    t0_ms: int
+    t1_ms: int
+    mask: int
+    target: tuple[int, ...]
+
+    def pack(self) -> bytes:
+        _check_segment(self.t0_ms, self.t1_ms, self.mask, self.target)
+        return struct.pack(
+            "<HIIB6H", self.segment_id & 0xFFFF, self.t0_ms, self.t1_ms, self.mask, *self.target
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class Halt:
+    """Empty the segment queue: every tracked SLG motor off, no fault latched."""
+
+    TYPE = MsgType.HALT
+
+    def pack(self) -> bytes:
+        return b""
+
+
+@dataclass(frozen=True, slots=True)
 class Ack:
     TYPE = MsgType.ACK
     acked_type: int
@@ -191,7 +224,7 @@ class Hello:
 
     TYPE = MsgType.HELLO
     module_id: str
-    firmware: tuple[int, int, int] = (1, 0, 0)
+    firmware: tuple[int, int, int] = (2, 0, 0)
     reset_cause: ResetCause = ResetCause.POWER_ON
     motor_mask: int = (1 << MOTOR_COUNT) - 1
 
@@ -232,6 +265,18 @@ class State:
     motors_reverse: int
     phases: tuple[ConnectorPhase, ...]
     sensors: tuple[SensorReading, ...] = field(default_factory=tuple)
+    queued: int = 0
+    """Segments in the queue, the active one included."""
+    active_id: int = 0xFFFF
+    """The id of the segment being tracked now (0xFFFF: none)."""
+    rx_overruns: int = 0
+    """Bytes the device lost on receipt since reset (saturates at 65535)."""
+    rejected: int = 0
+    """Implausible sensor readings rejected and re-read since reset (saturates)."""
+    fault_slg: int = NO_SLG
+    """The SLG whose stall or sensor fault is latched (0xFF: none)."""
+    loops: int = 0
+    """Control passes since reset, modulo 65536 (the tracking rate is its slope)."""
 
     def pack(self) -> bytes:
         out = bytearray(
@@ -242,6 +287,15 @@ class State:
         out += bytes(int(p) for p in self.phases)
         for reading in self.sensors:
             out += struct.pack("<BH", int(reading.status), reading.raw)
+        out += struct.pack(
+            "<BHHHBH",
+            self.queued,
+            self.active_id,
+            min(self.rx_overruns, 0xFFFF),
+            min(self.rejected, 0xFFFF),
+            self.fault_slg,
+            self.loops & 0xFFFF,
+        )
         return bytes(out)
 
 
@@ -264,6 +318,8 @@ Message = (
     | SetId
     | Drive
     | ConnectorCommand
+    | Segment
+    | Halt
     | Ack
     | Nack
     | Hello
@@ -291,6 +347,18 @@ def _check_drive_entry(index: int, direction: int, duration_ms: int) -> None:
         raise ProtocolError(
             f"DRIVE entry {index}: duration {duration_ms} ms outside 1..{MAX_DRIVE_MS}"
         )
+
+
+def _check_segment(t0_ms: int, t1_ms: int, mask: int, target: tuple[int, ...]) -> None:
+    if len(target) != SLG_COUNT:
+        raise ProtocolError(f"SEGMENT needs {SLG_COUNT} targets, got {len(target)}")
+    if not 0 <= t0_ms < t1_ms <= 0xFFFFFFFF:
+        raise ProtocolError(f"SEGMENT: window {t0_ms}..{t1_ms} ms is empty or out of range")
+    if not 0 < mask < 1 << SLG_COUNT:
+        raise ProtocolError(f"SEGMENT: SLG mask 0x{mask:02X} selects none or a bit above 5")
+    bad = [i for i, raw in enumerate(target) if not 0 <= raw <= 4095]
+    if bad:
+        raise ProtocolError(f"SEGMENT: target of SLG index {bad[0]} is not a count 0..4095")
 
 
 def _check_connector(connector: int, action: int, t1: int, t2: int, t3: int) -> None:
@@ -340,7 +408,7 @@ def _decode_hello(frame: Frame, cls: type[Hello]) -> Hello:
 
 
 def _decode_state(frame: Frame) -> State:
-    _need(frame, 32)
+    _need(frame, 42)
     uptime, faults, on, rev = struct.unpack_from("<IHHH", frame.payload)
     phases = tuple(
         ConnectorPhase(_enum(ConnectorPhase, b, "connector phase")) for b in frame.payload[10:14]
@@ -349,7 +417,30 @@ def _decode_state(frame: Frame) -> State:
     for i in range(SLG_COUNT):
         status, raw = struct.unpack_from("<BH", frame.payload, 14 + 3 * i)
         sensors.append(SensorReading(SensorStatus(_enum(SensorStatus, status, "status")), raw))
-    return State(uptime, Fault(faults), on, rev, phases, tuple(sensors))
+    queued, active, overruns, rejected, fault_slg, loops = struct.unpack_from(
+        "<BHHHBH", frame.payload, 32
+    )
+    return State(
+        uptime,
+        Fault(faults),
+        on,
+        rev,
+        phases,
+        tuple(sensors),
+        queued,
+        active,
+        overruns,
+        rejected,
+        fault_slg,
+        loops,
+    )
+
+
+def _decode_segment(frame: Frame) -> Segment:
+    _need(frame, 23)
+    segment_id, t0, t1, mask, *target = struct.unpack("<HIIB6H", frame.payload)
+    _check_segment(t0, t1, mask, tuple(target))
+    return Segment(segment_id, t0, t1, mask, tuple(target))
 
 
 def _decode_drive(frame: Frame) -> Drive:
@@ -383,11 +474,12 @@ def decode_message(frame: Frame) -> Message:
         ProtocolError: unknown type, wrong payload length or out-of-range field.
     """
     kind = _enum(MsgType, frame.type, "message type")
-    empty: dict[MsgType, type[Open | Ping | ReadState | Stop]] = {
+    empty: dict[MsgType, type[Open | Ping | ReadState | Stop | Halt]] = {
         MsgType.OPEN: Open,
         MsgType.PING: Ping,
         MsgType.READ_STATE: ReadState,
         MsgType.STOP: Stop,
+        MsgType.HALT: Halt,
     }
     if kind in empty:
         _need(frame, 0)
@@ -396,13 +488,15 @@ def decode_message(frame: Frame) -> Message:
     match kind:
         case MsgType.CLEAR_FAULTS:
             _need(frame, 2)
-            return ClearFaults(Fault(struct.unpack("<H", p)[0] & 0x3))
+            return ClearFaults(Fault(struct.unpack("<H", p)[0] & int(FAULTS_DEFINED)))
         case MsgType.SET_ID:
             return _decode_set_id(frame)
         case MsgType.DRIVE:
             return _decode_drive(frame)
         case MsgType.CONNECTOR:
             return _decode_connector(frame)
+        case MsgType.SEGMENT:
+            return _decode_segment(frame)
         case MsgType.ACK:
             _need(frame, 3)
             acked, faults = struct.unpack("<BH", p)

@@ -16,8 +16,11 @@ from topology.errors import ProtocolError
 
 from ..codes import (
     CONNECTOR_COUNT,
+    CONTROL_PERIOD_MS,
+    DEADMAN_MS,
     HOST_COMMANDS,
     MOTOR_COUNT,
+    NO_SLG,
     SLG_COUNT,
     ConnectorAction,
     ConnectorPhase,
@@ -37,21 +40,29 @@ from ..messages import (
     ConnectorCommand,
     Drive,
     Event,
+    Halt,
     Hello,
     Info,
     Message,
     Nack,
+    Segment,
     SensorReading,
     SetId,
     State,
     decode_message,
 )
+from .tracker import RAW_INVALID, Tracker
 
 __all__ = ["TICK_S", "FaultKnobs", "Mechanics", "SimEngine"]
 
 TICK_S = 0.005
-DEADMAN_S = 0.250
+DEADMAN_S = DEADMAN_MS / 1000.0
 REVERSAL_DEADTIME_S = 0.020
+_CONTROL_S = CONTROL_PERIOD_MS / 1000.0
+# A tracked motor's run is renewed every control pass; if the passes stopped, it
+# would still stop by itself after this long.
+_TRACK_RUN_S = 0.030
+_SPIKE_COUNTS = 341  # 30 deg
 _RUNNING = (
     ConnectorPhase.THRUST,
     ConnectorPhase.ROTATE,
@@ -85,6 +96,8 @@ class FaultKnobs:
     stuck: set[int] = field(default_factory=set)
     sensor_fail: dict[int, SensorStatus] = field(default_factory=dict)
     stalled: set[int] = field(default_factory=set)
+    spike: float = 0.0
+    """Probability that a sensor read is off by 30 deg (an electrically noisy bus)."""
 
 
 @dataclass
@@ -128,7 +141,7 @@ class SimEngine:
         motor_mask: int = 0x3FF,
         rng: np.random.Generator | None = None,
         boot_delay_s: float = 0.05,
-        firmware: tuple[int, int, int] = (1, 0, 0),
+        firmware: tuple[int, int, int] = (2, 0, 0),
         now: float = 0.0,
     ) -> None:
         self.module_id = module_id
@@ -163,6 +176,9 @@ class SimEngine:
         self._tripped = False
         self._last_valid = now
         self._own_seq = 0
+        self._tracker = Tracker(fitted=self.motor_mask & 0x3F)
+        self._next_control = now
+        self.rx_overruns = 0
         self._decoder.reset()
         self.mechanics.set_removed(
             frozenset(i for i in range(SLG_COUNT) if not self.motor_mask >> i & 1)
@@ -237,15 +253,25 @@ class SimEngine:
             self._time = now
 
     def _any_running(self) -> bool:
-        return any(m.direction for m in self._motors)
+        return any(m.direction for m in self._motors) or bool(self._tracker.queue)
+
+    @property
+    def tracker(self) -> Tracker:
+        return self._tracker
+
+    def _ms(self, now: float) -> int:
+        return round((now - self._boot_time) * 1000.0)
 
     def _tick(self, now: float) -> None:
-        if self._armed and not self._tripped and now - self._last_valid >= DEADMAN_S:
+        if self._armed and not self._tripped and now - self._last_valid >= DEADMAN_S - 1e-9:
             self._tripped = True
             self.deadman_trips.append((now, self._last_valid))
             self._all_off(abort_phase=True)
             self._latched |= Fault.DEADMAN
             self._unsolicited(Event(EventCode.DEADMAN_TRIPPED, self._latched), now)
+        if now >= self._next_control - 1e-9:
+            self._next_control = now + _CONTROL_S
+            self._track(now)
         for motor in self._motors:
             if motor.direction and now >= motor.deadline:
                 motor.stop()
@@ -268,7 +294,17 @@ class SimEngine:
         seq.phase = ConnectorPhase.RELEASED if releasing else ConnectorPhase.LOCKED
         self._motors[SLG_COUNT + index].stop()
 
+    def _track(self, now: float) -> None:
+        was = list(self._tracker.direction)
+        fault = self._tracker.control(self._ms(now), self._read_sensor)
+        if fault:
+            self._latched |= fault
+        for i, want in enumerate(self._tracker.direction):
+            if want or was[i]:
+                self._set_motor(self._motors[i], want, _TRACK_RUN_S, now)
+
     def _all_off(self, *, abort_phase: bool) -> None:
+        self._tracker.halt()
         for motor in self._motors:
             motor.stop()
         if abort_phase:
@@ -330,10 +366,21 @@ class SimEngine:
         match message:
             case ClearFaults(mask=mask):
                 self._latched &= ~mask
+                if not self._latched & (Fault.STALL | Fault.SENSOR):
+                    self._tracker.fault_slg = NO_SLG
             case SetId(module_id=module_id):
                 self.module_id = module_id
             case Drive():
                 self._drive(message, now)
+            case Segment():
+                if not self._tracker.queue:
+                    for motor in self._motors[:SLG_COUNT]:
+                        motor.stop()  # from now on only the tracker drives the SLGs
+                self._tracker.push(message)
+            case Halt():
+                self._tracker.halt()
+                for motor in self._motors[:SLG_COUNT]:
+                    motor.stop()
             case ConnectorCommand():
                 self._connector(message, now)
             case _:
@@ -350,6 +397,12 @@ class SimEngine:
                     return NackReason.FAULT_LATCHED
                 if any(not self.motor_mask >> i & 1 for i in moving):
                     return NackReason.NO_MOTOR
+                if moving and self._tracker.queue:
+                    return NackReason.BUSY
+            case Segment():
+                if faulted:
+                    return NackReason.FAULT_LATCHED
+                return self._tracker.refusal(message, self._ms(now))
             case ConnectorCommand(connector=c, action=action):
                 if action == ConnectorAction.ABORT:
                     return None
@@ -404,23 +457,45 @@ class SimEngine:
         seq.phase = next(p for p, t in zip(phases, times, strict=True) if t > 0)
         self._set_motor(motor, direction, sum(times) / 1000.0, now)
 
+    def _read_sensor(self, i: int) -> tuple[SensorStatus, int]:
+        """One read of sensor channel i as the device's bus delivers it."""
+        status = self.faults.sensor_fail.get(i, SensorStatus.OK)
+        if status != SensorStatus.OK:
+            return status, RAW_INVALID
+        if i in self.faults.stuck and i in self._stuck_raw:
+            return status, self._stuck_raw[i]
+        angle = float(self.mechanics.sensed_rad()[i])
+        raw = int(np.round(angle / (2 * np.pi) * 4096 + self.rng.normal(0.0, 1.0)))
+        if self.faults.spike > 0 and self.rng.random() < self.faults.spike:
+            raw += _SPIKE_COUNTS * (1 if self.rng.random() < 0.5 else -1)
+        return status, raw % 4096
+
     def _state(self, now: float) -> State:
-        angles = self.mechanics.sensed_rad()
-        counts = np.round(angles / (2 * np.pi) * 4096 + self.rng.normal(0.0, 1.0, SLG_COUNT))
-        readings = []
-        for i in range(SLG_COUNT):
-            status = self.faults.sensor_fail.get(i, SensorStatus.OK)
-            raw = int(counts[i]) % 4096
-            if i in self.faults.stuck:
-                raw = self._stuck_raw.get(i, raw)
-            readings.append(SensorReading(status, raw if status == SensorStatus.OK else 0xFFFF))
+        ms = self._ms(now)
+        readings = [
+            SensorReading(*self._tracker.sample(i, self._read_sensor, ms)) for i in range(SLG_COUNT)
+        ]
         on = rev = 0
         for i, motor in enumerate(self._motors):
             d = motor.energised(now)
             on |= (d != 0) << i
             rev |= (d < 0) << i
-        uptime_ms = int((now - self._boot_time) * 1000) & 0xFFFFFFFF
-        return State(uptime_ms, self._latched, on, rev, tuple(self.phases()), tuple(readings))
+        t = self._tracker
+        active = t.active(ms)
+        return State(
+            ms & 0xFFFFFFFF,
+            self._latched,
+            on,
+            rev,
+            tuple(self.phases()),
+            tuple(readings),
+            len(t.queue),
+            0xFFFF if active is None else active.segment_id,
+            self.rx_overruns,
+            t.rejected,
+            t.fault_slg,
+            t.loops,
+        )
 
     def stick_sensor(self, index: int) -> None:
         """Freeze sensor ``index`` at its present value (its status stays OK)."""
