@@ -19,7 +19,7 @@ HOST_CC ?= cc
 GEN := $(BUILD)/gen/channel_map.h
 CODEC_SRC := codec/cobs.c codec/crc16.c codec/frame.c codec/wire.c
 FW_SRC := src/main.c src/clock.c src/uart.c src/twi.c src/motors.c src/connectors.c \
-          src/sensors.c src/ident.c src/device.c $(CODEC_SRC)
+          src/sensors.c src/ident.c src/tracker.c src/device.c $(CODEC_SRC)
 SIM_SRC := sim/harness.c sim/args.c sim/knobs.c sim/twi_bus.c sim/module_model.c
 HEADERS := $(wildcard codec/*.h src/*.h sim/*.h) $(GEN)
 

@@ -256,7 +256,7 @@ def test_stalled_motor_fails_the_execution() -> None:
     assert "m2: SLG_BC" in (result.error or "")
 
 
-def test_deadman_opens_every_relay_within_250_ms_of_silence() -> None:
+def test_deadman_opens_every_relay_after_the_horizon_of_silence() -> None:
     with sim_server(_specs()) as server, clients_for(server, ["m1"]) as clients:
         client = clients["m1"]
         client.link.stop_keepalive()  # the host goes quiet entirely
@@ -264,7 +264,7 @@ def test_deadman_opens_every_relay_within_250_ms_of_silence() -> None:
         time.sleep(0.1)
         with server.locked():
             assert server.modules["m1"].engine.energised()[:6] == [1] * 6
-        deadline = time.monotonic() + 1.0
+        deadline = time.monotonic() + 3.0
         while time.monotonic() < deadline:
             with server.locked():
                 engine = server.modules["m1"].engine
@@ -274,8 +274,8 @@ def test_deadman_opens_every_relay_within_250_ms_of_silence() -> None:
         with server.locked():
             assert engine.energised() == [0] * 10
             ((tripped, last_valid),) = engine.deadman_trips
-        # on the device's clock: between 250 ms and one 5 ms tick later
-        assert 0.250 <= tripped - last_valid <= 0.2551
+        # on the device's clock: between the horizon (1.5 s) and one 5 ms tick later
+        assert 1.500 - 1e-6 <= tripped - last_valid <= 1.5051
         assert client.read().faults == Fault.DEADMAN
 
 

@@ -1,8 +1,9 @@
-/* Numbers of the MODUR bridge protocol, version 1 (docs/protocol.md, sections 2, 4, 7). */
+/* Numbers of the MODUR bridge protocol, version 2 (docs/protocol.md, sections 2, 4, 7,
+ * and "Setpoint streaming"); hw_bridge/codes.py has the same numbers. */
 #ifndef MODUR_PROTOCOL_H
 #define MODUR_PROTOCOL_H
 
-#define PROTO_VERSION 1u
+#define PROTO_VERSION 2u
 
 #define BODY_MIN 5u        /* version, seq, type, CRC */
 #define BODY_MAX 64u
@@ -16,7 +17,17 @@
 #define MAX_CONNECTOR_PHASE_MS 5000u
 #define MAX_ID_LENGTH 16u
 #define REVERSAL_DEAD_TIME_MS 20u
-#define DEADMAN_MS 250u
+#define HORIZON_MS 1500u /* a segment ends within this of its receipt */
+#define DEADMAN_MS HORIZON_MS
+#define QUEUE_SLOTS 16u
+#define CONTROL_PERIOD_MS 10u
+#define START_COUNTS 3      /* the tracker starts a motor above this error (LSB) */
+#define STOP_COUNTS 1       /* and stops it at this error or past the target */
+#define MAX_RATE_COUNTS_PER_S 400u /* faster than any SLG: a larger jump is implausible */
+#define PLAUSIBLE_MARGIN_COUNTS 8u
+#define STALL_MS 120u        /* energised this long without progress: stalled or stuck */
+#define STALL_STEP_COUNTS 4
+#define NO_SLG 0xFFu
 
 enum msg_type {
     MSG_OPEN = 0x01,
@@ -27,6 +38,8 @@ enum msg_type {
     MSG_STOP = 0x10,
     MSG_DRIVE = 0x11,
     MSG_CONNECTOR = 0x12,
+    MSG_SEGMENT = 0x13,
+    MSG_HALT = 0x14,
     MSG_ACK = 0x80,
     MSG_NACK = 0x81,
     MSG_HELLO = 0x82,
@@ -45,12 +58,15 @@ enum nack_reason {
     NACK_VERSION = 0x06,
     NACK_NO_MOTOR = 0x07,
     NACK_BUSY = 0x08,
+    NACK_LATE = 0x09,
 };
 
 enum fault_bits {
     FAULT_DEADMAN = 0x0001,
     FAULT_ESTOP = 0x0002,
-    FAULT_DEFINED = 0x0003,
+    FAULT_STALL = 0x0004,
+    FAULT_SENSOR = 0x0008,
+    FAULT_DEFINED = 0x000F,
 };
 
 enum direction { DIR_OFF = 0, DIR_EXTEND = 1, DIR_CONTRACT = 2 };
@@ -76,6 +92,7 @@ enum sensor_status {
     SENSOR_STATUS_MAGNET_WEAK = 4,
     SENSOR_STATUS_MAGNET_STRONG = 5,
     SENSOR_STATUS_NOT_FITTED = 6,
+    SENSOR_STATUS_IMPLAUSIBLE = 7,
 };
 
 enum event_code { EVENT_DEADMAN_TRIPPED = 0x01 };

@@ -60,6 +60,27 @@ static uint8_t parse_connector(const uint8_t *p, connector_cmd_t *c)
     return NACK_NONE;
 }
 
+static uint32_t get32(const uint8_t *p)
+{
+    return (uint32_t)get16(p) | ((uint32_t)get16(p + 2) << 16);
+}
+
+static uint8_t parse_segment(const uint8_t *p, segment_t *s)
+{
+    s->id = get16(p);
+    s->t0_ms = get32(p + 2);
+    s->t1_ms = get32(p + 6);
+    s->mask = p[10];
+    if (s->t1_ms <= s->t0_ms || s->mask == 0 || (s->mask & 0xC0u))
+        return NACK_BAD_VALUE;
+    for (uint8_t i = 0; i < SLG_COUNT; i++) {
+        s->target[i] = get16(p + 11 + 2u * i);
+        if (s->target[i] > 4095u)
+            return NACK_BAD_VALUE;
+    }
+    return NACK_NONE;
+}
+
 static uint8_t parse_set_id(const frame_t *f, module_id_t *id)
 {
     if (f->len < 2u || f->len > 1u + MAX_ID_LENGTH)
@@ -82,6 +103,7 @@ static int8_t fixed_size(uint8_t type)
     case MSG_PING:
     case MSG_READ_STATE:
     case MSG_STOP:
+    case MSG_HALT:
         return 0;
     case MSG_CLEAR_FAULTS:
         return 2;
@@ -89,6 +111,8 @@ static int8_t fixed_size(uint8_t type)
         return 3 * SLG_COUNT;
     case MSG_CONNECTOR:
         return 8;
+    case MSG_SEGMENT:
+        return 23;
     case MSG_SET_ID:
         return -1; /* variable */
     default:
@@ -114,6 +138,8 @@ uint8_t wire_parse_command(const frame_t *f, command_t *cmd)
         return parse_drive(f->payload, &cmd->u.drive);
     case MSG_CONNECTOR:
         return parse_connector(f->payload, &cmd->u.connector);
+    case MSG_SEGMENT:
+        return parse_segment(f->payload, &cmd->u.segment);
     default:
         return NACK_NONE;
     }
@@ -160,6 +186,12 @@ uint8_t wire_state(uint8_t *out, const state_t *s)
         /* Never a stale angle as OK: anything but OK carries 0xFFFF. */
         p = put16(p, s->status[k] == SENSOR_STATUS_OK ? s->raw[k] : RAW_INVALID);
     }
+    *p++ = s->queued;
+    p = put16(p, s->active_id);
+    p = put16(p, s->rx_overruns);
+    p = put16(p, s->rejected);
+    *p++ = s->fault_slg;
+    p = put16(p, s->loops);
     return (uint8_t)(p - out);
 }
 

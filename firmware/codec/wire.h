@@ -24,12 +24,20 @@ typedef struct {
 } module_id_t;
 
 typedef struct {
+    uint16_t id;
+    uint32_t t0_ms, t1_ms; /* device clock: the window [t0, t1) */
+    uint8_t mask;          /* SLGs driven */
+    uint16_t target[SLG_COUNT];
+} segment_t;
+
+typedef struct {
     uint8_t type;
     union {
         uint16_t clear_mask;
         module_id_t set_id;
         drive_cmd_t drive;
         connector_cmd_t connector;
+        segment_t segment;
     } u;
 } command_t;
 
@@ -46,6 +54,10 @@ typedef struct {
     uint8_t phase[CONNECTOR_COUNT];
     uint8_t status[SLG_COUNT];
     uint16_t raw[SLG_COUNT];
+    uint8_t queued;
+    uint16_t active_id, rx_overruns, rejected;
+    uint8_t fault_slg;
+    uint16_t loops;
 } state_t;
 
 /* Parse and check the payload of a host command. Returns NACK_NONE and fills *cmd,

@@ -9,6 +9,7 @@
  *   hang                      the image stops in its loop; the watchdog must reset it
  *   bus_hang | bus_ok         the TWI never completes a step (SCL held low, as a hung
  *                             slave does): the image's time limits must fire
+ *   spike P                   each sensor read is off by 30 deg with probability P
  * The names follow the Python simulated device's fault knobs. */
 #define _GNU_SOURCE
 #include <math.h>
@@ -121,6 +122,8 @@ static void command(const char *line)
                strchr(arg, ':') && atoi(strchr(arg, ':') + 1) >= 1 &&
                atoi(strchr(arg, ':') + 1) <= 5) {
         twi_bus_set_fault(&H.bus, ch, atoi(strchr(arg, ':') + 1));
+    } else if (strncmp(line, "spike ", 6) == 0 && atof(arg) >= 0.0 && atof(arg) <= 1.0) {
+        twi_bus_set_spikes(&H.bus, atof(arg));
     } else if (strncmp(line, "stall ", 6) == 0 && (ch = channel(arg, MODEL_MOTORS)) >= 0) {
         H.model.stalled |= (uint16_t)(1u << ch);
     } else if (strncmp(line, "unstall ", 8) == 0 && (ch = channel(arg, MODEL_MOTORS)) >= 0) {

@@ -35,13 +35,39 @@ static uint8_t status_byte(const as5600_t *s)
     }
 }
 
+static double uniform01(twi_bus_t *bus)
+{
+    bus->rng ^= bus->rng >> 12;
+    bus->rng ^= bus->rng << 25;
+    bus->rng ^= bus->rng >> 27;
+    return (double)((bus->rng * 0x2545F4914F6CDD1Dull) >> 11) / 9007199254740992.0;
+}
+
+/* The angle the chip holds for this transaction: the AS5600 samples its output
+ * registers once and a burst read returns both bytes of that one sample (reading
+ * the bytes from two samples would tear the value by up to 256 counts). */
+static uint16_t sample_raw(twi_bus_t *bus, int k)
+{
+    as5600_t *s = &bus->sensor[k];
+    if (s->fault == BUS_NO_MAGNET)
+        return 0;
+    if (s->frozen)
+        return s->frozen_raw;
+    int raw = bus->angle(bus->angle_ctx, k) & 0x0FFF;
+    if (bus->spike_p > 0 && uniform01(bus) < bus->spike_p)
+        raw += uniform01(bus) < 0.5 ? 341 : -341; /* 30 deg */
+    return (uint16_t)(((raw % 4096) + 4096) % 4096);
+}
+
 static uint8_t sensor_read_byte(twi_bus_t *bus, int k)
 {
     as5600_t *s = &bus->sensor[k];
     uint8_t reg = s->reg++;
-    uint16_t raw = s->fault == BUS_NO_MAGNET ? 0
-                   : s->frozen               ? s->frozen_raw
-                                             : (uint16_t)(bus->angle(bus->angle_ctx, k) & 0x0FFFu);
+    if (!s->latched) {
+        s->latched_raw = sample_raw(bus, k);
+        s->latched = 1;
+    }
+    uint16_t raw = s->latched_raw;
     switch (reg) {
     case REG_STATUS:
         return status_byte(s);
@@ -109,6 +135,10 @@ static void on_master(struct avr_irq_t *irq, uint32_t value, void *param)
     v.u.v = value;
     uint8_t msg = v.u.twi.msg;
 
+    if (msg & (TWI_COND_STOP | TWI_COND_START)) {
+        for (int k = 0; k < BUS_SENSORS; k++)
+            bus->sensor[k].latched = 0; /* the next read samples anew */
+    }
     if (msg & TWI_COND_STOP) {
         bus->addressed = 0;
         bus->expect_reg = 0;
@@ -141,6 +171,7 @@ void twi_bus_attach(twi_bus_t *bus, avr_t *avr, bus_angle_fn angle, void *ctx)
     bus->mux_addr = CM_MUX_ADDR;
     bus->angle = angle;
     bus->angle_ctx = ctx;
+    bus->rng = 0x9E3779B97F4A7C15ull;
     for (int k = 0; k < BUS_SENSORS; k++) {
         bus->sensor[k].mux_channel = MAP[k][0];
         bus->sensor[k].addr = MAP[k][1];
@@ -151,6 +182,8 @@ void twi_bus_attach(twi_bus_t *bus, avr_t *avr, bus_angle_fn angle, void *ctx)
 }
 
 void twi_bus_set_fault(twi_bus_t *bus, int k, int fault) { bus->sensor[k].fault = (uint8_t)fault; }
+
+void twi_bus_set_spikes(twi_bus_t *bus, double p) { bus->spike_p = p; }
 
 void twi_bus_set_frozen(twi_bus_t *bus, int k, int frozen)
 {

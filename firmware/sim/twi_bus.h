@@ -30,6 +30,8 @@ typedef struct {
     uint8_t fault;             /* enum bus_fault */
     uint8_t frozen;            /* answers OK with frozen_raw */
     uint16_t frozen_raw;
+    uint8_t latched;           /* a read transaction runs: its angle was sampled */
+    uint16_t latched_raw;
 } as5600_t;
 
 typedef struct {
@@ -43,10 +45,13 @@ typedef struct {
     uint8_t addressed; /* SLA+R/W of the current transaction, 0 if none */
     int expect_reg;    /* next written byte sets an AS5600 register pointer */
     uint32_t transactions;
+    double spike_p; /* probability that a read's angle is off by 30 deg (fault knob) */
+    uint64_t rng;
 } twi_bus_t;
 
 void twi_bus_attach(twi_bus_t *bus, avr_t *avr, bus_angle_fn angle, void *ctx);
 void twi_bus_set_fault(twi_bus_t *bus, int k, int fault);
 void twi_bus_set_frozen(twi_bus_t *bus, int k, int frozen);
+void twi_bus_set_spikes(twi_bus_t *bus, double p);
 
 #endif

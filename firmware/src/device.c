@@ -9,6 +9,7 @@
 #include "motors.h"
 #include "protocol.h"
 #include "sensors.h"
+#include "tracker.h"
 #include "uart.h"
 #include "wire.h"
 
@@ -18,7 +19,7 @@ static struct {
     uint8_t reply_len;
     uint16_t faults;
     uint8_t armed, tripped;
-    uint32_t last_valid_ms;
+    uint32_t last_valid_ms, last_control_ms;
     uint8_t unsolicited_seq;
     module_id_t id;
 } D;
@@ -66,6 +67,7 @@ static uint8_t ack(uint8_t type)
 
 static void emergency_stop(uint32_t now_ms)
 {
+    tracker_halt(now_ms);
     motors_stop_all(now_ms);
     connectors_abort_all(now_ms);
 }
@@ -80,6 +82,12 @@ static uint8_t read_state(void)
     s.motors_reverse = motors_reverse_mask();
     for (uint8_t c = 0; c < CONNECTOR_COUNT; c++)
         s.phase[c] = connectors_phase(c);
+    s.queued = tracker_queued();
+    s.active_id = tracker_active_id(s.uptime_ms);
+    s.rx_overruns = uart_overruns();
+    s.rejected = sensors_rejected();
+    s.fault_slg = tracker_fault_slg();
+    s.loops = tracker_loops();
     return wire_state(g_payload, &s);
 }
 
@@ -95,6 +103,8 @@ static uint8_t drive(const drive_cmd_t *d, uint32_t now_ms)
     }
     if (any_on && D.faults)
         return nack(MSG_DRIVE, NACK_FAULT_LATCHED);
+    if (any_on && tracker_queued())
+        return nack(MSG_DRIVE, NACK_BUSY); /* the tracker owns the SLGs now */
     for (uint8_t i = 0; i < SLG_COUNT; i++)
         motors_run(i, d->dir[i], d->duration_ms[i], now_ms);
     return ack(MSG_DRIVE);
@@ -112,6 +122,20 @@ static uint8_t connector(const connector_cmd_t *c, uint32_t now_ms)
     }
     connectors_command(c, now_ms);
     return ack(MSG_CONNECTOR);
+}
+
+static uint8_t segment(const segment_t *seg, uint32_t now_ms)
+{
+    if (D.faults)
+        return nack(MSG_SEGMENT, NACK_FAULT_LATCHED);
+    uint8_t reason = tracker_refusal(seg, now_ms);
+    if (reason != NACK_NONE)
+        return nack(MSG_SEGMENT, reason);
+    if (!tracker_queued())
+        for (uint8_t i = 0; i < SLG_COUNT; i++)
+            motors_stop(i, now_ms); /* from now on only the tracker drives the SLGs */
+    tracker_push(seg);
+    return ack(MSG_SEGMENT);
 }
 
 static uint8_t set_id(const module_id_t *id)
@@ -141,6 +165,8 @@ static uint8_t execute(const frame_t *f, uint32_t now_ms)
         return read_state();
     case MSG_CLEAR_FAULTS:
         D.faults &= (uint16_t)~(cmd.u.clear_mask & FAULT_DEFINED);
+        if (!(D.faults & (FAULT_STALL | FAULT_SENSOR)))
+            tracker_clear_fault_slg();
         return ack(f->type);
     case MSG_STOP:
         emergency_stop(now_ms);
@@ -152,6 +178,11 @@ static uint8_t execute(const frame_t *f, uint32_t now_ms)
         return connector(&cmd.u.connector, now_ms);
     case MSG_SET_ID:
         return set_id(&cmd.u.set_id);
+    case MSG_SEGMENT:
+        return segment(&cmd.u.segment, now_ms);
+    case MSG_HALT:
+        tracker_halt(now_ms);
+        return ack(f->type);
     default: /* PING */
         return ack(f->type);
     }
@@ -206,8 +237,12 @@ void device_frame(const frame_t *f, uint32_t now_ms)
 
 void device_tick(uint32_t now_ms)
 {
-    /* Strictly more than 250 whole ticks: the frame came somewhere inside its tick,
-     * so this trips between 250 and 251 ms after it, never before (section 5). */
+    if (now_ms - D.last_control_ms >= CONTROL_PERIOD_MS) {
+        D.last_control_ms = now_ms;
+        D.faults |= tracker_control(now_ms);
+    }
+    /* Strictly more than DEADMAN_MS whole ticks: the frame came somewhere inside its
+     * tick, so this trips up to 1 ms later, never before (section 5). */
     if (!D.armed || D.tripped || now_ms - D.last_valid_ms <= DEADMAN_MS)
         return;
     D.tripped = 1;

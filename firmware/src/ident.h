@@ -6,7 +6,7 @@
 
 #include "wire.h"
 
-#define FW_MAJOR 1u
+#define FW_MAJOR 2u
 #define FW_MINOR 0u
 #define FW_PATCH 0u
 

@@ -1,9 +1,10 @@
 /* MODUR module firmware for the Arduino Mega2560 (ATmega2560, 16 MHz), on avr-libc.
  *
  * One loop, no blocking waits longer than a bus transaction: feed the watchdog,
- * take received bytes through the frame receiver into the protocol, then the timed
- * work (motor limits, connector phases, the dead-man, EEPROM writes), then sleep
- * until the next interrupt (the 1 kHz tick or a received byte). */
+ * take received bytes through the frame receiver into the protocol (one frame per
+ * pass at most), then the timed work (the 100 Hz tracker, motor limits, connector
+ * phases, the dead-man, EEPROM writes), then sleep until the next interrupt (the
+ * 1 kHz tick or a received byte). */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/sleep.h>
@@ -18,6 +19,8 @@
 #include "motors.h"
 #include "twi.h"
 #include "uart.h"
+
+#define RX_BYTES_PER_PASS 80u /* more than one whole frame */
 
 static void idle_until_interrupt(void)
 {
@@ -51,10 +54,18 @@ int main(void)
     frame_rx_init(&rx);
     for (;;) {
         wdt_reset();
-        int16_t byte;
-        while ((byte = uart_read()) >= 0) {
-            if (frame_rx_feed(&rx, (uint8_t)byte, &frame) == RX_FRAME)
+        /* Bounded work per pass: at most one frame, and only while the transmit
+         * ring has room for its reply (so the reply never waits for the wire).
+         * Back-to-back frames then wait in the receive ring, one per pass, and
+         * the watchdog is fed between them. */
+        for (uint8_t n = 0; n < RX_BYTES_PER_PASS && uart_tx_free() > 2u * WIRE_MAX; n++) {
+            int16_t byte = uart_read();
+            if (byte < 0)
+                break;
+            if (frame_rx_feed(&rx, (uint8_t)byte, &frame) == RX_FRAME) {
                 device_frame(&frame, clock_ms());
+                break;
+            }
         }
         uint32_t now = clock_ms();
         motors_tick(now);

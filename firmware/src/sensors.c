@@ -1,6 +1,7 @@
 #include "sensors.h"
 
 #include "channel_map.h"
+#include "clock.h"
 #include "protocol.h"
 #include "twi.h"
 
@@ -45,22 +46,71 @@ static uint8_t read_one(uint8_t k, uint16_t *raw, uint8_t *timeouts)
     return SENSOR_STATUS_OK;
 }
 
-void sensors_read_all(uint8_t status[], uint16_t raw[])
+/* The last accepted reading per channel: a new one that jumped further than an
+ * SLG can move since then is rejected and read again (docs/protocol.md). */
+static struct {
+    uint16_t raw;
+    uint32_t t_ms;
+    uint8_t valid;
+} g_last[SLG_COUNT];
+static uint16_t g_rejected;
+
+int16_t sensors_wrap(int16_t diff) { return (int16_t)((diff + 2048) & 0x0FFF) - 2048; }
+
+static uint8_t plausible(uint8_t k, uint16_t raw, uint32_t now_ms)
 {
-    uint8_t timeouts = 0;
-    for (uint8_t k = 0; k < SLG_COUNT; k++) {
-        raw[k] = RAW_INVALID;
-        if (!(CM_SENSOR_MASK & (1u << k)))
-            status[k] = SENSOR_STATUS_NOT_FITTED;
-        else if (timeouts >= MAX_TIMEOUTS)
-            status[k] = SENSOR_STATUS_MUX_NACK; /* hung bus: not tried */
-        else
-            status[k] = read_one(k, &raw[k], &timeouts);
-        if (status[k] != SENSOR_STATUS_OK)
-            raw[k] = RAW_INVALID;
+    if (g_last[k].valid) {
+        uint32_t dt = now_ms - g_last[k].t_ms;
+        if (dt > 10000u)
+            dt = 10000u; /* the bound is a full turn by then anyway */
+        uint32_t bound = MAX_RATE_COUNTS_PER_S * dt / 1000u + PLAUSIBLE_MARGIN_COUNTS;
+        int16_t jump = sensors_wrap((int16_t)(raw - g_last[k].raw));
+        if ((uint32_t)(jump < 0 ? -jump : jump) > bound) {
+            if (g_rejected != 0xFFFFu)
+                g_rejected++;
+            return 0;
+        }
     }
+    g_last[k].raw = raw;
+    g_last[k].t_ms = now_ms;
+    g_last[k].valid = 1;
+    return 1;
+}
+
+uint8_t sensors_sample(uint8_t k, uint16_t *raw, uint8_t *timeouts)
+{
+    *raw = RAW_INVALID;
+    if (!(CM_SENSOR_MASK & (1u << k)))
+        return SENSOR_STATUS_NOT_FITTED;
+    if (*timeouts >= MAX_TIMEOUTS)
+        return SENSOR_STATUS_MUX_NACK; /* hung bus: not tried */
+    for (uint8_t attempt = 0; attempt < 3; attempt++) {
+        uint16_t value = RAW_INVALID;
+        uint8_t status = read_one(k, &value, timeouts);
+        if (status != SENSOR_STATUS_OK)
+            return status;
+        if (plausible(k, value, clock_ms())) {
+            *raw = value;
+            return SENSOR_STATUS_OK;
+        }
+    }
+    return SENSOR_STATUS_IMPLAUSIBLE;
+}
+
+void sensors_deselect(uint8_t timeouts)
+{
     if (timeouts < MAX_TIMEOUTS) {
         uint8_t none = 0;
         (void)twi_write(CM_MUX_ADDR, &none, 1);
     }
+}
+
+uint16_t sensors_rejected(void) { return g_rejected; }
+
+void sensors_read_all(uint8_t status[], uint16_t raw[])
+{
+    uint8_t timeouts = 0;
+    for (uint8_t k = 0; k < SLG_COUNT; k++)
+        status[k] = sensors_sample(k, &raw[k], &timeouts);
+    sensors_deselect(timeouts);
 }

@@ -14,15 +14,21 @@ static volatile uint8_t tx_buf[TX_SIZE];
 static volatile uint8_t tx_head, tx_tail;
 static volatile uint16_t rx_overruns;
 
+static void count_overrun(void)
+{
+    if (rx_overruns != 0xFFFFu)
+        rx_overruns++;
+}
+
 ISR(USART0_RX_vect)
 {
     uint8_t status = UCSR0A;
     uint8_t byte = UDR0;
     uint8_t next = (uint8_t)(rx_head + 1u);
     if (status & (_BV(FE0) | _BV(DOR0)))
-        rx_overruns++;
+        count_overrun();
     if (next == rx_tail) {
-        rx_overruns++;
+        count_overrun();
         return;
     }
     rx_buf[rx_head] = byte;
@@ -84,13 +90,16 @@ void uart_write(const uint8_t *data, uint16_t len)
     }
 }
 
-uint16_t uart_take_overruns(void)
+uint16_t uart_overruns(void)
 {
     uint16_t n;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
-    {
-        n = rx_overruns;
-        rx_overruns = 0;
-    }
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { n = rx_overruns; }
     return n;
+}
+
+uint16_t uart_tx_free(void)
+{
+    uint8_t used;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { used = (uint8_t)(tx_head - tx_tail); }
+    return (uint16_t)(TX_SIZE - 1u - used);
 }

@@ -12,6 +12,9 @@ uint8_t uart_pending(void);
 /* Queue bytes for sending; blocks (feeding nothing) while the ring is full. */
 void uart_write(const uint8_t *data, uint16_t len);
 /* Bytes lost because the receive ring was full since the last call. */
-uint16_t uart_take_overruns(void);
+/* Bytes lost on receipt since reset (framing or overrun errors, full ring); saturates. */
+uint16_t uart_overruns(void);
+/* Bytes the transmit ring can take now without waiting. */
+uint16_t uart_tx_free(void);
 
 #endif
