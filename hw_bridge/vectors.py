@@ -26,6 +26,7 @@ from .messages import (
     Event,
     EventCode,
     Fault,
+    Halt,
     Hello,
     Info,
     Message,
@@ -35,6 +36,7 @@ from .messages import (
     Ping,
     ReadState,
     ResetCause,
+    Segment,
     SensorReading,
     SensorStatus,
     SetId,
@@ -100,21 +102,47 @@ def _examples() -> list[tuple[str, int, Message]]:
         ("connector_lock_c", 8, ConnectorCommand(2, ConnectorAction.LOCK, 800, 500, 300)),
         ("connector_release_a", 9, ConnectorCommand(0, ConnectorAction.RELEASE, 1200)),
         ("connector_abort_d", 10, ConnectorCommand(3, ConnectorAction.ABORT)),
+        (
+            "segment_all_six",
+            14,
+            Segment(7, 120_000, 120_200, 0x3F, (796, 797, 1593, 228, 910, 1024)),
+        ),
+        ("segment_local_c", 15, Segment(0xFFFE, 0x01020304, 0x01020400, 0b100110, (0,) * 6)),
+        ("halt", 16, Halt()),
+        ("nack_late", 14, Nack(0x13, NackReason.LATE, Fault.NONE)),
         ("seq_wraps_255", 255, Ping()),
         ("seq_zero_byte_0x00_in_body", 0, Ack(0x00, Fault.NONE)),
         ("ack_drive", 7, Ack(0x11, Fault.NONE)),
         ("ack_stop_estop", 5, Ack(0x10, Fault.ESTOP)),
         ("nack_fault_latched", 12, Nack(0x11, NackReason.FAULT_LATCHED, Fault.DEADMAN)),
         ("nack_stale_seq", 200, Nack(0x02, NackReason.STALE_SEQ, Fault.NONE)),
-        ("hello_power_on", 0, Hello("m1", (1, 0, 0), ResetCause.POWER_ON, 0x03FF)),
+        ("hello_power_on", 0, Hello("m1", (2, 0, 0), ResetCause.POWER_ON, 0x03FF)),
         (
             "hello_watchdog_no_bc",
             1,
             Hello("module-16chars-x", (1, 2, 3), ResetCause.WATCHDOG, 0x03F7),
         ),
-        ("hello_no_id", 0, Hello("", (1, 0, 0), ResetCause.EXTERNAL, 0x03FF)),
-        ("info", 0, Info("m2", (1, 0, 0), ResetCause.EXTERNAL, 0x03FF)),
+        ("hello_no_id", 0, Hello("", (2, 0, 0), ResetCause.EXTERNAL, 0x03FF)),
+        ("info", 0, Info("m2", (2, 0, 0), ResetCause.EXTERNAL, 0x03FF)),
         ("state_idle", 2, State(123456, Fault.NONE, 0, 0, idle, sensors)),
+        (
+            "state_tracking_stalled",
+            6,
+            State(
+                98765,
+                Fault.STALL,
+                0,
+                0,
+                idle,
+                sensors[:3] + (SensorReading(SensorStatus.IMPLAUSIBLE, 0xFFFF),) + sensors[4:],
+                3,
+                0x1234,
+                17,
+                260,
+                3,
+                0xBEEF,
+            ),
+        ),
         (
             "state_running_faulty_sensors",
             3,
@@ -159,7 +187,7 @@ def _raw_wire(version: int, seq: int, type_: int, payload: bytes) -> str:
 def _invalid_frames() -> list[dict[str, Any]]:
     good = bytearray(encode_body(Frame(seq=1, type=0x02)))
     bad_crc = bytes(good[:-1]) + bytes([good[-1] ^ 0x01])
-    long_body = bytes([1, 1, 0x02]) + bytes(range(1, 61))
+    long_body = bytes([2, 1, 0x02]) + bytes(range(1, 61))
     long_body += crc16_ccitt_false(long_body).to_bytes(2, "little")
     return [
         {
@@ -170,7 +198,7 @@ def _invalid_frames() -> list[dict[str, Any]]:
         },
         {
             "name": "too_short",
-            "wire_hex": (cobs_encode(b"\x01\x01\x02\x00") + b"\x00").hex(),
+            "wire_hex": (cobs_encode(b"\x02\x01\x02\x00") + b"\x00").hex(),
             "error": "length",
             "reply": None,
         },
@@ -187,32 +215,40 @@ def _invalid_frames() -> list[dict[str, Any]]:
             "reply": None,
         },
         {
-            "name": "version_2",
-            "wire_hex": _raw_wire(2, 9, 0x02, b""),
+            "name": "version_1",
+            "wire_hex": _raw_wire(1, 9, 0x02, b""),
             "error": "version",
             "reply": _frame_vector("nack_version", 9, Nack(0x02, NackReason.VERSION)),
         },
         {
             "name": "unknown_type_0x7f",
-            "wire_hex": _raw_wire(1, 10, 0x7F, b""),
+            "wire_hex": _raw_wire(2, 10, 0x7F, b""),
             "error": None,
             "reply": _frame_vector("nack_unknown", 10, Nack(0x7F, NackReason.UNKNOWN_TYPE)),
         },
         {
             "name": "ping_with_payload",
-            "wire_hex": _raw_wire(1, 11, 0x02, b"\x00"),
+            "wire_hex": _raw_wire(2, 11, 0x02, b"\x00"),
             "error": None,
             "reply": _frame_vector("nack_length", 11, Nack(0x02, NackReason.BAD_LENGTH)),
         },
         {
             "name": "drive_extend_zero_ms",
-            "wire_hex": _raw_wire(1, 12, 0x11, b"\x01\x00\x00" + b"\x00" * 15),
+            "wire_hex": _raw_wire(2, 12, 0x11, b"\x01\x00\x00" + b"\x00" * 15),
             "error": None,
             "reply": _frame_vector("nack_value", 12, Nack(0x11, NackReason.BAD_VALUE)),
         },
         {
+            "name": "segment_empty_window",
+            "wire_hex": _raw_wire(
+                2, 14, 0x13, bytes.fromhex("0100" + "10270000" + "10270000" + "3f") + b"\0" * 12
+            ),
+            "error": None,
+            "reply": _frame_vector("nack_value_3", 14, Nack(0x13, NackReason.BAD_VALUE)),
+        },
+        {
             "name": "drive_2001_ms",
-            "wire_hex": _raw_wire(1, 13, 0x11, b"\x02\xd1\x07" + b"\x00" * 15),
+            "wire_hex": _raw_wire(2, 13, 0x11, b"\x02\xd1\x07" + b"\x00" * 15),
             "error": None,
             "reply": _frame_vector("nack_value_2", 13, Nack(0x11, NackReason.BAD_VALUE)),
         },
@@ -244,13 +280,14 @@ def build_vectors() -> dict[str, Any]:
     ]
     return {
         "format": "modur-protocol-vectors",
-        "protocol_version": 1,
+        "protocol_version": 2,
         "notes": "Hex strings, lowercase. wire_hex includes the 0x00 delimiter; body_hex is"
         " the decoded body (header, payload, CRC LSB first). See docs/protocol.md.",
         "crc": [
             {"data_hex": b"123456789".hex(), "crc": crc16_ccitt_false(b"123456789")},
             {"data_hex": "", "crc": crc16_ccitt_false(b"")},
             {"data_hex": "010002", "crc": crc16_ccitt_false(b"\x01\x00\x02")},
+            {"data_hex": "020002", "crc": crc16_ccitt_false(b"\x02\x00\x02")},
         ],
         "cobs": [{"data_hex": c.hex(), "encoded_hex": cobs_encode(c).hex()} for c in cobs_cases],
         "frames": [_frame_vector(*example) for example in _examples()],

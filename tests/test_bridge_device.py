@@ -180,15 +180,15 @@ def test_reversal_keeps_both_relays_open_for_the_dead_time() -> None:
     assert dev.engine.energised()[0] == -1
 
 
-def test_deadman_opens_every_relay_within_250_ms_and_latches() -> None:
+def test_deadman_opens_every_relay_after_the_horizon_and_latches() -> None:
     dev = Device()
     dev.one(1, Open())
     dev.one(2, drive(*[(Direction.EXTEND, 2000)] * 6))
     dev.one(3, ConnectorCommand(1, ConnectorAction.LOCK, 1500, 1000, 500))
     last = dev.t
-    dev.at(last + 0.245)
+    dev.at(last + 1.495)
     assert all(dev.engine.energised()[i] for i in (0, 5, 7))
-    dev.at(last + 0.255)
+    dev.at(last + 1.505)
     assert dev.engine.energised() == [0] * 10
     assert dev.engine.latched == Fault.DEADMAN
     assert dev.engine.phases()[1] == ConnectorPhase.ABORTED
@@ -209,9 +209,9 @@ def test_invalid_frames_feed_nothing_and_get_no_reply() -> None:
     dev.one(1, Open())
     last = dev.t
     bad = VECTORS["invalid"][0]["wire_hex"]  # CRC flipped
-    dev.at(last + 0.2)
+    dev.at(last + 1.4)
     assert dev.raw(bytes.fromhex(bad)) == []
-    dev.at(last + 0.26)
+    dev.at(last + 1.51)
     assert dev.engine.latched == Fault.DEADMAN
 
 
@@ -266,8 +266,8 @@ def test_set_id_changes_the_next_info() -> None:
     assert isinstance(info, Info) and info.module_id == "arm-3"
 
 
-def test_version_2_frame_is_refused_in_version_1() -> None:
+def test_version_1_frame_is_refused_in_version_2() -> None:
     dev = Device()
-    wire = encode_frame(Frame(seq=5, type=0x02, version=2))
+    wire = encode_frame(Frame(seq=5, type=0x02, version=1))
     (reply,) = dev.raw(wire)
     assert isinstance(reply[1], Nack) and reply[1].reason == NackReason.VERSION

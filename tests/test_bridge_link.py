@@ -97,7 +97,7 @@ def test_reconnect_finds_the_module_on_its_new_port_after_unplugging() -> None:
         assert client.link.request(Ping())
 
 
-def test_a_device_speaking_another_version_is_a_clear_error() -> None:
+def test_a_device_with_older_firmware_is_refused_with_a_clear_error() -> None:
     master, slave = os.openpty()
     name = os.ttyname(slave)
     os.close(slave)
@@ -105,9 +105,12 @@ def test_a_device_speaking_another_version_is_a_clear_error() -> None:
         transport = SerialTransport(name)
         link = Link(transport, settings=FAST)
         os.write(
-            master, encode_frame(Frame(seq=0, type=0x82, payload=Hello("m1").pack(), version=2))
+            master,
+            encode_frame(
+                Frame(seq=0, type=0x82, payload=Hello("m1", (1, 0, 0)).pack(), version=1)
+            ),
         )
-        with pytest.raises(VersionMismatch, match=r"version 2.*version 1"):
+        with pytest.raises(VersionMismatch, match=r"version 1.*version 2.*must be updated"):
             link.open()
         transport.close()
     finally:

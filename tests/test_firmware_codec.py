@@ -61,12 +61,23 @@ class ModuleId(ctypes.Structure):
     _fields_ = (("len", ctypes.c_uint8), ("id", ctypes.c_char * 16))
 
 
+class SegmentT(ctypes.Structure):
+    _fields_ = (
+        ("id", ctypes.c_uint16),
+        ("t0_ms", ctypes.c_uint32),
+        ("t1_ms", ctypes.c_uint32),
+        ("mask", ctypes.c_uint8),
+        ("target", ctypes.c_uint16 * 6),
+    )
+
+
 class CommandUnion(ctypes.Union):
     _fields_ = (
         ("clear_mask", ctypes.c_uint16),
         ("set_id", ModuleId),
         ("drive", DriveCmd),
         ("connector", ConnectorCmd),
+        ("segment", SegmentT),
     )
 
 
@@ -92,6 +103,12 @@ class StateT(ctypes.Structure):
         ("phase", ctypes.c_uint8 * 4),
         ("status", ctypes.c_uint8 * 6),
         ("raw", ctypes.c_uint16 * 6),
+        ("queued", ctypes.c_uint8),
+        ("active_id", ctypes.c_uint16),
+        ("rx_overruns", ctypes.c_uint16),
+        ("rejected", ctypes.c_uint16),
+        ("fault_slg", ctypes.c_uint8),
+        ("loops", ctypes.c_uint16),
     )
 
 
@@ -147,7 +164,7 @@ def test_frame_vectors_encode_and_receive(lib: ctypes.CDLL, case: dict[str, Any]
     assert c_encode(lib, case["seq"], case["type"], payload) == wire
     ((result, frame),) = c_receive(lib, wire)
     assert result == RX_FRAME
-    assert (frame.version, frame.seq, frame.type) == (1, case["seq"], case["type"])
+    assert (frame.version, frame.seq, frame.type) == (2, case["seq"], case["type"])
     assert bytes(frame.payload[: frame.len]) == payload
 
 
@@ -163,7 +180,7 @@ def test_invalid_vectors_are_refused_as_published(lib: ctypes.CDLL, case: dict[s
     ((result, frame),) = results
     assert result == RX_FRAME
     if error == "version":
-        assert frame.version == 2
+        assert frame.version == 1  # an older host's frame: the device refuses it
         return
     command = Command()
     reason = lib.wire_parse_command(ctypes.byref(frame), ctypes.byref(command))
@@ -206,6 +223,15 @@ def test_commands_parse_to_the_published_fields(lib: ctypes.CDLL) -> None:
     assert _parse(lib, "clear_faults").u.clear_mask == 3
     set_id = _parse(lib, "set_id").u.set_id
     assert set_id.id[: set_id.len] == b"m1"
+    for name in ("segment_all_six", "segment_local_c"):
+        seg, want = _parse(lib, name).u.segment, _vector(name)["fields"]
+        assert (seg.id, seg.t0_ms, seg.t1_ms, seg.mask, list(seg.target)) == (
+            want["segment_id"],
+            want["t0_ms"],
+            want["t1_ms"],
+            want["mask"],
+            want["target"],
+        )
 
 
 @pytest.mark.parametrize(
@@ -220,12 +246,16 @@ def test_commands_parse_to_the_published_fields(lib: ctypes.CDLL) -> None:
         (0x05, bytes([3]) + b"m1", 2),  # id length byte disagrees
         (0x05, bytes([2]) + b"m!", 3),  # character outside the id alphabet
         (0x04, b"", 2),  # CLEAR_FAULTS without its mask
+        (0x13, bytes(22), 2),  # SEGMENT one byte short
+        (0x13, bytes(2) + bytes([5, 0, 0, 0, 5, 0, 0, 0, 1]) + bytes(12), 3),  # empty window
+        (0x13, bytes(2) + bytes([0, 0, 0, 0, 5, 0, 0, 0, 0x40]) + bytes(12), 3),  # SLG bit 6
+        (0x13, bytes(2) + bytes([0, 0, 0, 0, 5, 0, 0, 0, 1]) + b"\x00\x10" + bytes(10), 3),
     ],
 )
 def test_bad_commands_are_refused_with_the_right_reason(
     lib: ctypes.CDLL, type_: int, payload: bytes, reason: int
 ) -> None:
-    frame = FrameT(version=1, seq=1, type=type_, len=len(payload))
+    frame = FrameT(version=2, seq=1, type=type_, len=len(payload))
     frame.payload[: len(payload)] = payload
     assert lib.wire_parse_command(ctypes.byref(frame), ctypes.byref(Command())) == reason
 
@@ -261,6 +291,9 @@ def test_replies_encode_to_the_published_payloads(lib: ctypes.CDLL) -> None:
             s.status[:] = [r["status"] for r in fields["sensors"]]
             # A stale angle behind a failed status must never go out: 0xFFFF instead.
             s.raw[:] = [r["raw"] if r["status"] == 0 else 1234 for r in fields["sensors"]]
+            s.queued, s.active_id = fields["queued"], fields["active_id"]
+            s.rx_overruns, s.rejected = fields["rx_overruns"], fields["rejected"]
+            s.fault_slg, s.loops = fields["fault_slg"], fields["loops"]
             assert _payload(lib, "wire_state", ctypes.byref(s)) == want
 
 

@@ -87,7 +87,7 @@ def test_invalid_vectors(case: dict[str, Any]) -> None:
             decode_body(cobs_decode(wire[:-1]))
     elif case["error"] == "version":
         (frame,) = frames
-        assert frame.version == 2
+        assert frame.version == 1
     else:
         (frame,) = frames
         with pytest.raises(ProtocolError):
