@@ -130,7 +130,7 @@ def test_hello_on_port_open_then_session(device: FirmwareDevice, link: Link) -> 
     assert link.hello.module_id == "m7"
     assert link.hello.reset_cause == ResetCause.EXTERNAL  # opening the port is a DTR reset
     assert link.hello.motor_mask == 0x3FF
-    assert link.hello.firmware == (1, 0, 0)
+    assert link.hello.firmware == (2, 0, 0)
     assert isinstance(link.request(Ping()), Ack)
 
 
@@ -173,15 +173,20 @@ def test_duplicate_is_answered_again_but_not_executed(device: FirmwareDevice) ->
     assert isinstance(busy, Nack) and busy.reason == NackReason.BUSY
 
 
-def test_deadman_opens_relays_within_250_ms_and_latches(device: FirmwareDevice, link: Link) -> None:
+def test_deadman_opens_relays_after_the_horizon_and_latches(
+    device: FirmwareDevice, link: Link
+) -> None:
     link.request(drive(0, Direction.EXTEND, 2000))
     link.request(Ping())  # the host's last word
-    time.sleep(0.45)
+    off = device.wait_for(
+        lambda e: e.get("event") == "relays" and e["on"] == 0, timeout_s=5.0, start=0
+    )
+    time.sleep(0.1)
     off = device.relay_events()[-1]
     assert off["on"] == 0
-    # From the last byte handed to the chip's UART; the protocol allows 250..260 ms.
+    # From the last byte handed to the chip's UART; the protocol allows 1500..1510 ms.
     delay_ms = (off["t_ns"] - off["last_rx_ns"]) / 1e6
-    assert 250.0 < delay_ms <= 252.0
+    assert 1500.0 < delay_ms <= 1502.0
     refused = link.request(drive(0, Direction.EXTEND, 100))
     assert [e.code for e in link.stats.events] == [1]  # EVENT(DEADMAN_TRIPPED)
     assert isinstance(refused, Nack) and refused.reason == NackReason.FAULT_LATCHED
@@ -222,10 +227,10 @@ def test_corrupted_frames_do_not_feed_the_deadman(device: FirmwareDevice) -> Non
     port.command(1, Open())
     good = encode_frame(Frame(seq=2, type=0x02, payload=b""))
     bad = good[:3] + bytes([good[3] ^ 0x01]) + good[4:]
-    for _ in range(6):  # 0.3 s of broken pings
+    for _ in range(30):  # 1.5 s of broken pings
         port.send(bad)
         time.sleep(0.05)
-    (event,) = port.frames(0.2, want=1)
+    (event,) = port.frames(1.0, want=1)
     message = decode_message(event)
     assert isinstance(message, Event) and message.faults == Fault.DEADMAN
 
