@@ -1,9 +1,11 @@
 """The robot over the hardware bridge: real devices, simulated ones, or both.
 
 :class:`BridgeRobot` holds one open :class:`~hw_bridge.client.ModuleClient` per
-module for the service's lifetime, keeps every link's dead-man fed from a background
+module for the bridge's lifetime, keeps every link's dead-man fed from a background
 thread, runs plans with :class:`~hw_bridge.execute.PlanExecutor` and stops every relay
-on an emergency stop. :func:`robot_from_settings` builds it from the service settings:
+on an emergency stop. It runs in the bridge's own process
+(:mod:`api.service.bridge_process`), built there by :func:`build_bridge` from the
+:class:`BridgeSpec` that :func:`bridge_spec` derives from the service settings:
 simulated modules (``hw_bridge.sim``, each on its own pseudo-terminal) start in the
 robot's last known state from the store, or in the paper's example when there is none.
 """
@@ -14,14 +16,18 @@ import contextlib
 import logging
 import threading
 from collections.abc import Callable, Mapping
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from api.service.domain import Domain
-from api.service.robot import ExecutionOutcome, ModuleReading, OutcomeStatus, RobotKind
-from api.service.settings import ServiceSettings
-from api.service.store import Store
+from api.service.robot import (
+    ExecutionOutcome,
+    ModuleReading,
+    OutcomeStatus,
+    RobotBackend,
+    RobotKind,
+)
 from hw_bridge.calibration import calibrate
 from hw_bridge.client import ModuleClient, Reading
 from hw_bridge.codes import SensorStatus
@@ -33,7 +39,19 @@ from hw_bridge.sim.server import SimServer
 from topology.errors import BridgeError, ModurError
 from topology.units import deg_to_rad, rad_to_deg
 
-__all__ = ["DEFAULT_SLG_DEG", "BridgeRobot", "robot_from_settings"]
+if TYPE_CHECKING:
+    from api.service.domain import Domain
+    from api.service.settings import ServiceSettings
+    from api.service.store import Store
+
+__all__ = [
+    "DEFAULT_SLG_DEG",
+    "BridgeRobot",
+    "BridgeSpec",
+    "bridge_spec",
+    "build_bridge",
+    "robot_from_settings",
+]
 
 _log = logging.getLogger("modur.service.robot")
 KEEPALIVE_PERIOD_S = 0.05
@@ -267,14 +285,22 @@ def _locked_connectors(configuration: dict[str, Any] | None) -> dict[str, frozen
     return {m: frozenset(c) for m, c in out.items()}
 
 
-def robot_from_settings(settings: ServiceSettings, store: Store, domain: Domain) -> BridgeRobot:
+@dataclass(frozen=True)
+class BridgeSpec:
+    """What the bridge opens, as plain data (it crosses into the bridge's process)."""
+
+    hardware: dict[str, str]
+    sim_ids: tuple[str, ...]
+    known_slg_deg: dict[str, Any]
+    configuration: dict[str, Any] | None
+    start_tolerance_deg: float
+
+
+def bridge_spec(settings: ServiceSettings, store: Store, domain: Domain) -> BridgeSpec:
     """The robot the settings name: hardware ports, simulated ids, or the paper's example.
 
     Simulated modules start where the store last saw them (their angles, their locked
-    connectors), else in the paper's example start state; each is calibrated there.
-
-    Raises:
-        BridgeError: a hardware port cannot be opened or reports another module.
+    connectors), else in the paper's example start state.
     """
     configuration = store.robot_value("configuration")
     known: dict[str, Any] = dict(store.robot_value("slg_deg") or {})
@@ -289,21 +315,39 @@ def robot_from_settings(settings: ServiceSettings, store: Store, domain: Domain)
     if configuration is not None:
         for module in configuration.get("modules", []):
             known.setdefault(module["id"], module["slg_deg"])
+    return BridgeSpec(
+        dict(settings.hardware),
+        tuple(sim_ids),
+        known,
+        configuration,
+        float(settings.start_tolerance_deg),
+    )
+
+
+def build_bridge(spec: BridgeSpec) -> BridgeRobot:
+    """Open every link of ``spec`` in this process; simulated modules are calibrated
+    where they start.
+
+    Raises:
+        BridgeError: a hardware port cannot be opened or reports another module.
+    """
     clients: dict[str, ModuleClient] = {}
     server: SimServer | None = None
     try:
-        for module_id, port in sorted(settings.hardware.items()):
+        for module_id, port in sorted(spec.hardware.items()):
             clients[module_id] = ModuleClient(open_link(port, expect_id=module_id))
-        if sim_ids:
-            specs = _sim_specs(sim_ids, known, _locked_connectors(configuration))
+        if spec.sim_ids:
+            specs = _sim_specs(
+                spec.sim_ids, spec.known_slg_deg, _locked_connectors(spec.configuration)
+            )
             server = start_sim_server(specs)
-            for spec in specs:
-                sim_port = server.modules[spec.module_id].port
+            for sim in specs:
+                sim_port = server.modules[sim.module_id].port
                 assert sim_port is not None
-                client = ModuleClient(open_link(sim_port, expect_id=spec.module_id))
-                assert spec.start_slg_rad is not None
-                calibrate(client, spec.start_slg_rad)
-                clients[spec.module_id] = client
+                client = ModuleClient(open_link(sim_port, expect_id=sim.module_id))
+                assert sim.start_slg_rad is not None
+                calibrate(client, sim.start_slg_rad)
+                clients[sim.module_id] = client
     except (ModurError, OSError):
         for client in clients.values():
             client.link.close()
@@ -311,7 +355,19 @@ def robot_from_settings(settings: ServiceSettings, store: Store, domain: Domain)
             server.stop()
         raise
     kind: RobotKind = (
-        "mixed" if sim_ids and settings.hardware else "simulated" if sim_ids else "hardware"
+        "mixed" if spec.sim_ids and spec.hardware else "simulated" if spec.sim_ids else "hardware"
     )
-    tolerance = ExecutionSettings(start_tolerance_rad=deg_to_rad(settings.start_tolerance_deg))
+    tolerance = ExecutionSettings(start_tolerance_rad=deg_to_rad(spec.start_tolerance_deg))
     return BridgeRobot(clients, kind=kind, server=server, settings=tolerance)
+
+
+def robot_from_settings(settings: ServiceSettings, store: Store, domain: Domain) -> RobotBackend:
+    """The bridge for the settings, running in a process of its own
+    (:mod:`api.service.bridge_process`): no load on the service can delay it.
+
+    Raises:
+        BridgeError: a hardware port cannot be opened or reports another module.
+    """
+    from api.service.bridge_process import BridgeProcess
+
+    return BridgeProcess(bridge_spec(settings, store, domain))
