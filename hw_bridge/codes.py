@@ -109,7 +109,7 @@ class Fault(enum.IntFlag):
     STALL = 0x0004
     """A tracked SLG was energised for STALL_MS without progress (motor or sensor)."""
     SENSOR = 0x0008
-    """A tracked SLG's sensor failed or gave three implausible readings in a row."""
+    """A tracked SLG's sensor failed or gave three implausible samples in a row."""
 
 
 FAULTS_DEFINED = Fault.DEADMAN | Fault.ESTOP | Fault.STALL | Fault.SENSOR

@@ -41,7 +41,7 @@ from topology.plan import PlanStep
 from topology.units import deg_to_rad, rad_to_deg
 
 from .client import ModuleClient, Reading
-from .codes import Fault
+from .codes import Fault, SensorStatus
 from .connectors import ConnectorTimes, run_connector_sequence
 from .control import StopRequested, read_all
 from .hapid import DEFAULT_HAPID, HapidSettings, local_input_for, slgs_of_connector
@@ -237,8 +237,17 @@ class PlanExecutor:
             self.on_event(entry)
 
     # -------------------------------------------------------------- steps
+    def _read_plausible(self) -> dict[str, Reading]:
+        """Every module read; an implausible sample (a spike read twice) is read again."""
+        readings = read_all(self.clients)
+        for _ in range(2):
+            if not any(SensorStatus.IMPLAUSIBLE in r.status for r in readings.values()):
+                break
+            readings = read_all(self.clients)
+        return readings
+
     def _check_start(self) -> None:
-        self._last = read_all(self.clients)
+        self._last = self._read_plausible()
         problems = []
         for mid, start in self.plan.start_slg_rad().items():
             reading = self._last[mid]
@@ -266,7 +275,7 @@ class PlanExecutor:
         connectors = self._local_connectors(step) if step.control == "local" else {}
         n = len(step.waypoints)
         moving = sorted(self._moving(step))
-        self._last = read_all(self.clients)  # also the modules' clocks, for the schedule
+        self._last = self._read_plausible()  # also the modules' clocks, for the schedule
         t_start = self.clock.now() + self.settings.stream.lead_s
         streams = {}
         for mid in moving:

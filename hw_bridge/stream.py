@@ -36,7 +36,7 @@ from topology.errors import (
 )
 
 from .client import ModuleClient, Reading
-from .codes import HORIZON_MS, STALL_MS, Fault, NackReason
+from .codes import HORIZON_MS, STALL_MS, Fault, NackReason, SensorStatus
 from .control import StopRequested, read_all
 from .hapid import DEFAULT_HAPID, HapidSettings, plan_stages
 from .transport import Clock
@@ -184,12 +184,16 @@ class ModuleStream:
         if reading.faults & Fault.SENSOR:
             name = _slg(reading.fault_slg)
             raise SensorFault(
-                f"{mid}: sensor failure on SLG_{name} (it failed or read implausibly three "
-                "times in a row; the module stopped itself)"
+                f"{mid}: sensor failure on SLG_{name} (it failed, or gave three implausible "
+                "samples in a row; the module stopped itself)"
             )
         if reading.faults:
             raise DeviceFault(f"{mid}: latched faults {reading.faults!r} during the motion")
-        reading.require_sensors(self.driven)
+        # An implausible sample (a spike read twice) is a gap in the monitoring, not
+        # a fault: the module latches SENSOR itself after three in a row.
+        reading.require_sensors(
+            [i for i in self.driven if reading.status[i] != SensorStatus.IMPLAUSIBLE]
+        )
         active = [seg for seg in self._segments if seg.t0_s <= now_s]
         self.waypoint = active[-1].waypoint if active else 0
         if now_s >= self.end_s:

@@ -134,7 +134,7 @@ def _examples() -> list[tuple[str, int, Message]]:
                 0,
                 0,
                 idle,
-                sensors[:3] + (SensorReading(SensorStatus.IMPLAUSIBLE, 0xFFFF),) + sensors[4:],
+                (*sensors[:3], SensorReading(SensorStatus.IMPLAUSIBLE, 0xFFFF), *sensors[4:]),
                 3,
                 0x1234,
                 17,

@@ -106,9 +106,7 @@ def test_a_device_with_older_firmware_is_refused_with_a_clear_error() -> None:
         link = Link(transport, settings=FAST)
         os.write(
             master,
-            encode_frame(
-                Frame(seq=0, type=0x82, payload=Hello("m1", (1, 0, 0)).pack(), version=1)
-            ),
+            encode_frame(Frame(seq=0, type=0x82, payload=Hello("m1", (1, 0, 0)).pack(), version=1)),
         )
         with pytest.raises(VersionMismatch, match=r"version 1.*version 2.*must be updated"):
             link.open()

@@ -30,6 +30,7 @@ from .test_bridge_device import Device
 IDS = ("m1", "m2")
 PLAN = parse_plan(rotation_plan(IDS))
 REPO = Path(__file__).resolve().parents[1]
+MODUR = [sys.executable, "-m", "api.cli.main"]
 
 
 def _state(dev: Device, seq: int) -> State:
@@ -112,26 +113,11 @@ def test_spikes_are_rejected_and_never_drive_a_motor_the_wrong_way() -> None:
     clients, engines = virtual_clients(
         [SimModuleSpec(m, start[m]) for m in IDS], clock, reference=start
     )
-    wrong: list[tuple[str, int, int]] = []
-    for mid, engine in engines.items():
+    for engine in engines.values():
         engine.faults.spike = 0.05
-        track = engine._track
-
-        def checked(now: float, engine=engine, track=track, mid=mid) -> None:  # type: ignore[no-untyped-def]
-            track(now)
-            active = engine.tracker.active(engine._ms(now))
-            if active is None:
-                return
-            truth = np.round(engine.mechanics.sensed_rad() / (2 * np.pi) * 4096).astype(int)
-            for i, d in enumerate(engine.tracker.direction):
-                err = wrap_counts(active.target[i] - int(truth[i]) % 4096)
-                if d and d * err < -8:  # running away from the target by > 0.7 deg
-                    wrong.append((mid, i, err))
-
-        engine._track = checked  # type: ignore[method-assign]
     result = PlanExecutor(PLAN, clients, clock=clock).run()
     assert result.status == ExecutionStatus.SUCCEEDED, result.error
-    assert wrong == []
+    assert [e.wrong_way for e in engines.values()] == [0, 0]
     assert all(e.tracker.rejected > 0 for e in engines.values())
     readings = [c.read() for c in clients.values()]
     assert all(r.status == (SensorStatus.OK,) * 6 for r in readings)
@@ -167,8 +153,7 @@ def test_pausing_the_executing_process_for_500_ms_does_not_interrupt_the_run(
     start = ",".join(str(x) for x in slg_deg(POSE_A))
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     sim = subprocess.Popen(
-        [sys.executable, "-m", "api.cli.main", "hw", "sim", "--modules", ",".join(IDS), "--json"]
-        + ["--start-deg", start],
+        [*MODUR, "hw", "sim", "--modules", ",".join(IDS), "--json", "--start-deg", start],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
@@ -178,7 +163,7 @@ def test_pausing_the_executing_process_for_500_ms_does_not_interrupt_the_run(
     try:
         assert sim.stdout is not None
         ports = json.loads(sim.stdout.readline())["ports"]
-        run = [sys.executable, "-m", "api.cli.main", "execute", str(plan), "--json"]
+        run = [*MODUR, "execute", str(plan), "--json"]
         run += ["--ports", ",".join(f"{m}={p}" for m, p in ports.items())]
         run += ["--journal", str(journal)]
         executor = subprocess.Popen(

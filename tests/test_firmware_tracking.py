@@ -145,9 +145,7 @@ def test_200_back_to_back_frames_cause_no_watchdog_reset(
     device: FirmwareDevice, link: Link
 ) -> None:
     first = link.stats.sent[-1][0]
-    burst = b"".join(
-        encode_frame(Frame(seq=(first + 1 + k) & 0xFF, type=0x03)) for k in range(200)
-    )
+    burst = b"".join(encode_frame(Frame(seq=(first + 1 + k) & 0xFF, type=0x03)) for k in range(200))
     link.transport.write(burst)
     time.sleep(1.5)
     link.transport.read(0.2)  # the replies, not needed one by one

@@ -111,7 +111,14 @@ class BridgeProcess:
         if not self._conn.poll(_START_TIMEOUT_S):
             self._process.kill()
             raise BridgeError(f"the bridge process did not start within {_START_TIMEOUT_S:.0f} s")
-        first = self._conn.recv()
+        try:
+            first = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            self._process.join(timeout=5)
+            raise BridgeError(
+                f"the bridge process ended before it was ready (exit code "
+                f"{self._process.exitcode})"
+            ) from exc
         if first[0] != "ready":
             self._process.join(timeout=5)
             raise first[1]

@@ -84,7 +84,7 @@ uint8_t sensors_sample(uint8_t k, uint16_t *raw, uint8_t *timeouts)
         return SENSOR_STATUS_NOT_FITTED;
     if (*timeouts >= MAX_TIMEOUTS)
         return SENSOR_STATUS_MUX_NACK; /* hung bus: not tried */
-    for (uint8_t attempt = 0; attempt < 3; attempt++) {
+    for (uint8_t attempt = 0; attempt < 2; attempt++) { /* a rejected one is read again */
         uint16_t value = RAW_INVALID;
         uint8_t status = read_one(k, &value, timeouts);
         if (status != SENSOR_STATUS_OK)

@@ -8,8 +8,8 @@
  * 0..4095, RAW_INVALID unless the status is OK). Leaves the multiplexer with no
  * channel selected. Bounded in time: each bus transaction has its own limit. */
 void sensors_read_all(uint8_t status[], uint16_t raw[]);
-/* One plausible reading of channel k (re-read up to three times; IMPLAUSIBLE after
- * three rejected). timeouts counts timed-out transactions of the caller's pass. */
+/* One plausible reading of channel k (a rejected one is read again; IMPLAUSIBLE when
+ * that is rejected too). timeouts counts timed-out transactions of the caller's pass. */
 uint8_t sensors_sample(uint8_t k, uint16_t *raw, uint8_t *timeouts);
 /* Select no mux channel (skipped on a hung bus). */
 void sensors_deselect(uint8_t timeouts);

@@ -17,6 +17,8 @@ static struct {
     uint32_t t_ms;
 } g_progress[SLG_COUNT];
 static uint8_t g_fault_slg = NO_SLG;
+static uint8_t g_implausible[SLG_COUNT]; /* implausible samples in a row */
+#define IMPLAUSIBLE_IN_A_ROW 3u
 static uint16_t g_loops;
 
 static const segment_t *at(uint8_t n) { return &g_queue[(uint8_t)(g_head + n) % QUEUE_SLOTS]; }
@@ -99,27 +101,35 @@ static uint16_t fail(uint16_t fault, uint8_t slg, uint32_t now_ms)
     return fault;
 }
 
+/* One tracked SLG: its reading and decision. Returns fault bits (0 if none). */
+static uint16_t track_one(uint8_t i, const segment_t *s, uint8_t *timeouts, uint32_t now_ms)
+{
+    uint16_t raw;
+    uint8_t status = sensors_sample(i, &raw, timeouts);
+    if (status == SENSOR_STATUS_IMPLAUSIBLE && ++g_implausible[i] < IMPLAUSIBLE_IN_A_ROW)
+        return 0; /* the last decision stands for one more pass */
+    if (status != SENSOR_STATUS_OK)
+        return fail(FAULT_SENSOR, i, now_ms);
+    g_implausible[i] = 0;
+    if (decide(i, sensors_wrap((int16_t)(s->target[i] - raw)), raw, now_ms))
+        return fail(FAULT_STALL, i, now_ms);
+    return 0;
+}
+
 uint16_t tracker_control(uint32_t now_ms)
 {
     g_loops++;
     const segment_t *s = active(now_ms);
     uint8_t timeouts = 0;
-    uint16_t fault = 0;
-    for (uint8_t i = 0; i < SLG_COUNT && !fault; i++) {
+    for (uint8_t i = 0; i < SLG_COUNT; i++) {
         int8_t was = g_dir[i];
         if (!s || !(s->mask & (1u << i))) {
             g_dir[i] = 0;
         } else {
-            uint16_t raw;
-            uint8_t status = sensors_sample(i, &raw, &timeouts);
-            if (status != SENSOR_STATUS_OK) {
-                fault = fail(FAULT_SENSOR, i, now_ms);
-                break;
-            }
-            int16_t err = sensors_wrap((int16_t)(s->target[i] - raw));
-            if (decide(i, err, raw, now_ms)) {
-                fault = fail(FAULT_STALL, i, now_ms);
-                break;
+            uint16_t fault = track_one(i, s, &timeouts, now_ms);
+            if (fault) {
+                sensors_deselect(timeouts);
+                return fault;
             }
         }
         if (g_dir[i])
@@ -129,7 +139,7 @@ uint16_t tracker_control(uint32_t now_ms)
     }
     if (s)
         sensors_deselect(timeouts);
-    return fault;
+    return 0;
 }
 
 uint8_t tracker_fault_slg(void) { return g_fault_slg; }

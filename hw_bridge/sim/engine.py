@@ -7,7 +7,6 @@ Its behaviour is docs/protocol.md plus docs/simulated-device.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -51,7 +50,9 @@ from ..messages import (
     State,
     decode_message,
 )
-from .tracker import RAW_INVALID, Tracker
+from .parts import RUNNING as _RUNNING
+from .parts import FaultKnobs, Motor, Sequence
+from .tracker import RAW_INVALID, Tracker, wrap_counts
 
 __all__ = ["TICK_S", "FaultKnobs", "Mechanics", "SimEngine"]
 
@@ -63,12 +64,6 @@ _CONTROL_S = CONTROL_PERIOD_MS / 1000.0
 # would still stop by itself after this long.
 _TRACK_RUN_S = 0.030
 _SPIKE_COUNTS = 341  # 30 deg
-_RUNNING = (
-    ConnectorPhase.THRUST,
-    ConnectorPhase.ROTATE,
-    ConnectorPhase.HOLD,
-    ConnectorPhase.RELEASING,
-)
 
 
 class Mechanics(Protocol):
@@ -82,44 +77,6 @@ class Mechanics(Protocol):
 
     def set_removed(self, removed: frozenset[int]) -> None:
         """Motors (SLG indices) that are not fitted."""
-
-
-@dataclass
-class FaultKnobs:
-    """Fault injection (docs/simulated-device.md, "Fault knobs"). Mutable at run time."""
-
-    drop_rx: float = 0.0
-    drop_tx: float = 0.0
-    corrupt_rx: float = 0.0
-    corrupt_tx: float = 0.0
-    delay_s: float = 0.0
-    stuck: set[int] = field(default_factory=set)
-    sensor_fail: dict[int, SensorStatus] = field(default_factory=dict)
-    stalled: set[int] = field(default_factory=set)
-    spike: float = 0.0
-    """Probability that a sensor read is off by 30 deg (an electrically noisy bus)."""
-
-
-@dataclass
-class _Motor:
-    direction: int = 0  # requested: -1, 0, +1
-    active_from: float = 0.0
-    deadline: float = 0.0
-
-    def energised(self, now: float) -> int:
-        if self.direction and self.active_from <= now < self.deadline:
-            return self.direction
-        return 0
-
-    def stop(self) -> None:
-        self.direction = 0
-
-
-@dataclass
-class _Sequence:
-    phase: ConnectorPhase = ConnectorPhase.IDLE
-    bounds: tuple[float, ...] = ()  # end times of the phases
-    phases: tuple[ConnectorPhase, ...] = ()
 
 
 class SimEngine:
@@ -157,6 +114,9 @@ class SimEngine:
         self.executed: list[tuple[int, int]] = []  # (seq, type) of every executed command
         self._stuck_raw: dict[int, int] = {}
         self.deadman_trips: list[tuple[float, float]] = []  # (trip time, last valid frame)
+        self.wrong_way = 0
+        """Control passes in which a tracked motor ran away from its target by more
+        than 8 counts (0.7 deg) of the true, noise-free angle: what spikes would cause."""
         self.reset(ResetCause.POWER_ON, now)
 
     # ------------------------------------------------------------------ reset
@@ -167,8 +127,8 @@ class SimEngine:
         self._booting_until = now + self.boot_delay_s
         self._hello_pending = True
         self._reset_cause = cause
-        self._motors = [_Motor() for _ in range(MOTOR_COUNT)]
-        self._sequences = [_Sequence() for _ in range(CONNECTOR_COUNT)]
+        self._motors = [Motor() for _ in range(MOTOR_COUNT)]
+        self._sequences = [Sequence() for _ in range(CONNECTOR_COUNT)]
         self._latched = Fault.NONE
         self._last_seq: int | None = None
         self._last_reply = b""
@@ -283,7 +243,7 @@ class SimEngine:
         if any(directions):
             self.mechanics.step(TICK_S, directions)
 
-    def _advance_sequence(self, index: int, seq: _Sequence, now: float) -> None:
+    def _advance_sequence(self, index: int, seq: Sequence, now: float) -> None:
         if seq.phase not in _RUNNING:
             return
         for bound, phase in zip(seq.bounds, seq.phases, strict=True):
@@ -299,9 +259,19 @@ class SimEngine:
         fault = self._tracker.control(self._ms(now), self._read_sensor)
         if fault:
             self._latched |= fault
+        self._audit(now)
         for i, want in enumerate(self._tracker.direction):
             if want or was[i]:
                 self._set_motor(self._motors[i], want, _TRACK_RUN_S, now)
+
+    def _audit(self, now: float) -> None:
+        active = self._tracker.active(self._ms(now))
+        if active is None or not any(self._tracker.direction):
+            return
+        truth = np.round(self.mechanics.sensed_rad() / (2 * np.pi) * 4096).astype(int) % 4096
+        for i, d in enumerate(self._tracker.direction):
+            if d and d * wrap_counts(active.target[i] - int(truth[i])) < -8:
+                self.wrong_way += 1
 
     def _all_off(self, *, abort_phase: bool) -> None:
         self._tracker.halt()
@@ -425,7 +395,7 @@ class SimEngine:
             self._set_motor(motor, want, duration_ms / 1000.0, now)
 
     @staticmethod
-    def _set_motor(motor: _Motor, want: int, duration_s: float, now: float) -> None:
+    def _set_motor(motor: Motor, want: int, duration_s: float, now: float) -> None:
         if want == 0:
             motor.stop()
             return

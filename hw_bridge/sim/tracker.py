@@ -35,7 +35,10 @@ __all__ = ["RAW_INVALID", "SensorRead", "Tracker", "wrap_counts"]
 RAW_INVALID = 0xFFFF
 SensorRead = Callable[[int], tuple[SensorStatus, int]]
 """Reads sensor channel i once: (status, raw); raw is meaningless unless OK."""
-_ATTEMPTS = 3
+_ATTEMPTS = 2
+"""A rejected reading is read once more before the sample counts as implausible."""
+_IMPLAUSIBLE_IN_A_ROW = 3
+"""Implausible samples of a tracked SLG in a row that make a sensor fault."""
 
 
 def wrap_counts(diff: int) -> int:
@@ -63,6 +66,7 @@ class Tracker:
     rejected: int = 0
     loops: int = 0
     fault_slg: int = NO_SLG
+    _implausible: list[int] = field(default_factory=lambda: [0] * SLG_COUNT)
     _last: list[_Reference | None] = field(default_factory=lambda: [None] * SLG_COUNT)
     _progress: list[_Reference] = field(
         default_factory=lambda: [_Reference(0, 0) for _ in range(SLG_COUNT)]
@@ -102,8 +106,8 @@ class Tracker:
     # ----------------------------------------------------------- sensors
     def sample(self, channel: int, read: SensorRead, now_ms: int) -> tuple[SensorStatus, int]:
         """One plausible reading of ``channel``: a jump larger than the SLG can move
-        since the last accepted reading is rejected and read again; three in a row
-        give status IMPLAUSIBLE."""
+        since the last accepted reading is rejected and read again; when the second
+        read is rejected too, the sample is IMPLAUSIBLE."""
         for _ in range(_ATTEMPTS):
             status, raw = read(channel)
             if status != SensorStatus.OK:
@@ -132,8 +136,14 @@ class Tracker:
                 self.direction[i] = 0
                 continue
             status, raw = self.sample(i, read, now_ms)
+            if status == SensorStatus.IMPLAUSIBLE:
+                self._implausible[i] += 1
+                if self._implausible[i] >= _IMPLAUSIBLE_IN_A_ROW:
+                    return self._fail(Fault.SENSOR, i)
+                continue  # the last decision stands for one more pass
             if status != SensorStatus.OK:
                 return self._fail(Fault.SENSOR, i)
+            self._implausible[i] = 0
             if self._decide(i, wrap_counts(segment.target[i] - raw), raw, now_ms):
                 return self._fail(Fault.STALL, i)
         return Fault.NONE
