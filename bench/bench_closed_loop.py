@@ -46,8 +46,14 @@ from hw_bridge.codes import Fault  # noqa: E402
 from hw_bridge.firmware_sim import build_firmware, start_firmware_device  # noqa: E402
 from hw_bridge.framing import FrameDecoder  # noqa: E402
 from hw_bridge.link import Link  # noqa: E402
-from hw_bridge.messages import Open, ReadState, Segment, State, decode_message  # noqa: E402
-from hw_bridge.messages import encode_message  # noqa: E402
+from hw_bridge.messages import (  # noqa: E402
+    Open,
+    ReadState,
+    Segment,
+    State,
+    decode_message,
+    encode_message,
+)
 from hw_bridge.sim.fleet import SimModuleSpec, make_engine  # noqa: E402
 from hw_bridge.transport import SerialTransport  # noqa: E402
 
@@ -121,6 +127,22 @@ def _pause_each_motion(proc: subprocess.Popen[str], journal: Path, log: list[flo
         time.sleep(0.01)
 
 
+def _calibrate(ports: dict[str, str], starts: dict[str, list[float]], path: Path) -> None:
+    """Calibrate each module where it starts, as a lab does before a run."""
+    from hw_bridge.calibration import calibrate, save_calibrations
+    from hw_bridge.client import ModuleClient
+    from hw_bridge.discovery import open_link
+
+    found = {}
+    for mid, port in ports.items():
+        client = ModuleClient(open_link(port, expect_id=mid))
+        try:
+            found[mid] = calibrate(client, np.radians(starts[mid]))
+        finally:
+            client.link.close()
+    save_calibrations(path, found)
+
+
 def pause_runs(kind: str, runs: int) -> dict[str, Any]:
     devices = python_devices if kind == "python" else firmware_devices
     statuses: list[str] = []
@@ -129,7 +151,9 @@ def pause_runs(kind: str, runs: int) -> dict[str, Any]:
     for _ in range(runs):
         with tempfile.TemporaryDirectory() as tmp, devices(_starts()) as ports:
             journal = Path(tmp) / "journal.jsonl"
+            _calibrate(ports, _starts(), Path(tmp) / "calibration.json")
             cmd = [*MODUR, "execute", str(PLAN), "--json", "--journal", str(journal)]
+            cmd += ["--calibration", str(Path(tmp) / "calibration.json")]
             cmd += ["--ports", ",".join(f"{m}={p}" for m, p in ports.items())]
             proc = subprocess.Popen(
                 cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=ROOT

@@ -35,11 +35,14 @@ class LinkSettings:
     """Timing of a link (docs/protocol.md, sections 3, 5, 6). Seconds."""
 
     ack_timeout_s: float = 0.100
-    retries: int = 4
+    retries: int = 9
+    """10 transmissions, 1 s: a busy host machine can stall that long, and the module
+    tracks its queued setpoints (1.1 s ahead) meanwhile."""
     boot_timeout_s: float = 3.0
     keepalive_s: float = 0.100
     max_latency_s: float = 0.250
-    """A reply slower than this (from the first transmission) makes the link slow."""
+    """The link is too slow when the median of its last 10 replies takes longer (from
+    each command's first transmission); one slow reply is a busy host, not a link."""
 
 
 DEFAULT_LINK_SETTINGS = LinkSettings()
@@ -326,14 +329,15 @@ class Link:
 
     # --------------------------------------------------------- internals
     def check_latency(self) -> None:
-        """Raise :class:`LinkError` naming this link if its last reply was too slow."""
-        if not self.stats.latencies_s:
+        """Raise :class:`LinkError` naming this link if its recent replies are too slow."""
+        recent = sorted(list(self.stats.latencies_s)[-10:])
+        if len(recent) < 5:
             return
-        last = self.stats.latencies_s[-1]
-        if last > self.settings.max_latency_s:
+        median = recent[len(recent) // 2]
+        if median > self.settings.max_latency_s:
             raise LinkError(
-                f"{self.name}: the link is too slow: a reply took {1000 * last:.0f} ms "
-                f"(median {self.stats.latency_ms():.0f} ms, limit "
+                f"{self.name}: the link is too slow: its last {len(recent)} replies took "
+                f"{1000 * median:.0f} ms (median; slowest {1000 * recent[-1]:.0f} ms, limit "
                 f"{1000 * self.settings.max_latency_s:.0f} ms); the module itself was not blamed"
             )
 
