@@ -174,56 +174,67 @@ def pause_runs(kind: str, runs: int) -> dict[str, Any]:
 
 # ------------------------------------------------------------------ service
 def service_runs(runs: int, clients: int = 8) -> dict[str, Any]:
+    """One fresh service per run (the robot then starts where the plan starts)."""
     sys.path.insert(0, str(ROOT / "bench"))
     from bench_service import Client, start_server
 
-    doc = json.loads(PLAN.read_text())
-    start, goal = doc["start"], doc["goal"]
+    examples = ROOT / "examples" / "paper_transition"
+    start = json.loads((examples / "start.json").read_text())
+    goal = json.loads((examples / "goal.json").read_text())
     statuses: list[str] = []
+    errors: list[Any] = []
     posts = [0]
-    with tempfile.TemporaryDirectory() as tmp:
-        proc, host, port = start_server(Path(tmp) / "bench.sqlite3")
-        try:
-            client = Client(host, port)
-            plans = []
-            for a, b in ((start, goal), (goal, start)):
-                plan = client.json("POST", "/plans", {"start": a, "goal": b})
-                while (body := client.json("GET", f"/plans/{plan['id']}"))["status"] in (
-                    "queued",
-                    "running",
-                ):
-                    time.sleep(0.2)
-                plans.append(body["id"])
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            proc, host, port = start_server(Path(tmp) / "bench.sqlite3")
             stop = threading.Event()
 
-            def post_configurations() -> None:
+            def post_configurations(
+                host: str = host, port: int = port, stop: threading.Event = stop
+            ) -> None:
                 mine = Client(host, port)
                 while not stop.is_set():
                     mine.request("POST", "/configurations", start)
                     posts[0] += 1
 
             load = [threading.Thread(target=post_configurations) for _ in range(clients)]
-            for thread in load:
-                thread.start()
-            for k in range(runs):
-                created = client.json("POST", "/executions", {"plan_id": plans[k % 2]})
+            try:
+                client = Client(host, port)
+                plan = client.json("POST", "/plans", {"start": start, "goal": goal})
+                while (body := client.json("GET", f"/plans/{plan['id']}"))["status"] in (
+                    "queued",
+                    "running",
+                ):
+                    time.sleep(0.2)
+                if body["status"] != "succeeded":
+                    raise SystemExit(f"planning failed: {body.get('error')}")
+                for thread in load:
+                    thread.start()
+                created = client.json("POST", "/executions", {"plan_id": plan["id"]})
+                if "id" not in created:
+                    raise SystemExit(f"POST /executions refused: {created}")
                 while (body := client.json("GET", f"/executions/{created['id']}"))["status"] in (
                     "queued",
                     "running",
                 ):
                     time.sleep(0.2)
                 statuses.append(body["status"])
-                if body["status"] != "succeeded":
-                    print("service run:", body.get("error"), file=sys.stderr)
-                    break  # the robot is no longer where the next plan starts
-            stop.set()
-            for thread in load:
-                thread.join()
-        finally:
-            proc.terminate()
-            proc.wait(timeout=60)
+                if body["error"]:
+                    errors.append(body["error"].get("detail"))
+            finally:
+                stop.set()
+                for thread in load:
+                    if thread.is_alive():
+                        thread.join()
+                proc.terminate()
+                proc.wait(timeout=60)
     failed = sum(s != "succeeded" for s in statuses)
-    return {"runs": len(statuses), "not_succeeded": failed, "configuration_posts": posts[0]}
+    return {
+        "runs": len(statuses),
+        "not_succeeded": failed,
+        "configuration_posts": posts[0],
+        "errors": errors[:3],
+    }
 
 
 # -------------------------------------------------------------------- stuck

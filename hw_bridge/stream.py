@@ -30,7 +30,6 @@ from topology.errors import (
     BridgeError,
     DeviceFault,
     ExecutionError,
-    LinkError,
     MotorStalled,
     SensorFault,
 )
@@ -44,6 +43,8 @@ from .transport import Clock
 __all__ = ["DEFAULT_STREAM", "ModuleStream", "StreamSettings", "stream_motion"]
 
 FloatArray = npt.NDArray[np.float64]
+_ARRIVAL_S = 0.05
+"""A window must still be open this long after it is sent."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -103,6 +104,8 @@ class ModuleStream:
     settings: StreamSettings = DEFAULT_STREAM
     done: bool = False
     waypoint: int = 0
+    late: int = 0
+    """Segments the module refused as LATE (their window passed on the way)."""
     _segments: list[_Timed] = field(default_factory=list)
     _next: int = 0
     _sent_until_s: float = 0.0
@@ -163,7 +166,7 @@ class ModuleStream:
         target: FloatArray,
         now_s: float,
     ) -> None:
-        floor = now_s + 0.02  # it must still be ahead when it arrives
+        floor = now_s + _ARRIVAL_S  # it must still be ahead when it arrives
         if t1 <= floor:
             return
         t0 = max(t0, self._sent_until_s, floor)
@@ -214,14 +217,18 @@ def _slg(index: int) -> str:
 
 
 def _send_due(
-    streams: Mapping[str, ModuleStream], due: Mapping[str, list[tuple[float, float, FloatArray]]]
+    streams: Mapping[str, ModuleStream],
+    due: Mapping[str, list[tuple[float, float, FloatArray]]],
+    clock: Clock,
 ) -> None:
-    """One SEGMENT in flight per link at once, round by round."""
+    """One SEGMENT in flight per link at once, round by round. A window that will have
+    ended by the time it arrives (the host was slow to get here) is skipped."""
     rounds = max((len(v) for v in due.values()), default=0)
     for k in range(rounds):
         pending = []
+        soon = clock.now() + _ARRIVAL_S
         for mid, items in due.items():
-            if k < len(items):
+            if k < len(items) and items[k][1] > soon:
                 client = streams[mid].client
                 segment = client.segment(*items[k][:2], streams[mid].mask, items[k][2])
                 pending.append((mid, client.begin_segment(segment)))
@@ -234,15 +241,10 @@ def _send_due(
                 continue
             if nack is None:
                 continue
-            link = streams[mid].client.link
             if nack.reason == NackReason.LATE:
-                latency = link.stats.latency_ms()
-                errors.append(
-                    LinkError(
-                        f"{mid}: a setpoint arrived after its time window: the link to this "
-                        f"module is too slow (replies take {latency or 0:.0f} ms)"
-                    )
-                )
+                # Its window passed on the way (a host stall): the next one follows,
+                # and a link that is slow for long is caught by check_latency.
+                streams[mid].late += 1
             else:
                 errors.append(DeviceFault(f"{mid}: SEGMENT refused: {nack.reason.name}"))
         if errors:
@@ -283,7 +285,9 @@ def stream_motion(
             if all(stream.done for stream in streams.values()):
                 return readings
             now = clock.now()
-            _send_due(streams, {mid: st.due(now) for mid, st in streams.items() if not st.done})
+            _send_due(
+                streams, {mid: st.due(now) for mid, st in streams.items() if not st.done}, clock
+            )
             clock.sleep(settings.poll_s)
     except BaseException:
         for stream in streams.values():
