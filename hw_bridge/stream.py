@@ -241,6 +241,14 @@ def _send_due(
                 continue
             if nack is None:
                 continue
+            if nack.reason == NackReason.FAULT_LATCHED:
+                # The module latched a fault since the last poll: name it.
+                try:
+                    stream = streams[mid]
+                    stream.update(stream.client.read(), clock.now())
+                except BridgeError as exc:
+                    errors.append(exc)
+                    continue
             if nack.reason == NackReason.LATE:
                 # Its window passed on the way (a host stall): the next one follows,
                 # and a link that is slow for long is caught by check_latency.

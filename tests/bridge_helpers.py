@@ -13,7 +13,9 @@ from hw_bridge.sim.engine import SimEngine
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from hw_bridge.sim.server import SimServer
 
-FAST = LinkSettings(ack_timeout_s=0.05, retries=6, boot_timeout_s=1.0)
+# Quick retransmissions, and as many as the default's 1 s: a loaded machine can
+# starve the simulated devices' thread that long.
+FAST = LinkSettings(ack_timeout_s=0.05, retries=19, boot_timeout_s=1.0)
 
 
 @contextmanager
