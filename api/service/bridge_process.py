@@ -17,6 +17,7 @@ import contextlib
 import itertools
 import logging
 import multiprocessing
+import os
 import pickle
 import queue
 import threading
@@ -94,6 +95,10 @@ def serve_bridge(conn: Connection, spec: BridgeSpec) -> None:
         robot.close()
         with contextlib.suppress(OSError):
             send("closed")
+            conn.close()
+    # Ports released and simulated modules stopped: nothing is left to tidy, and an
+    # interpreter's teardown on a busy machine takes seconds the service waits for.
+    os._exit(0)
 
 
 # ------------------------------------------------------------ parent side
@@ -228,7 +233,8 @@ class BridgeProcess:
     def close(self) -> None:
         with contextlib.suppress(BridgeError):
             self._send(0, "close")
-        self._process.join(timeout=10)
+        self._reader.join(timeout=10)  # until "closed": every port released
+        self._process.join(timeout=2)
         if self._process.is_alive():
             _log.warning("the bridge process did not end; terminating it")
             self._process.terminate()
