@@ -27,7 +27,8 @@ __all__ = ["parse_faults", "parse_module_ids", "register", "run_discover", "run_
 
 _FAULT_HELP = (
     "fault knob MODULE:KNOB[=VALUE], repeatable: drop=P, corrupt=P (both directions), "
-    "delay=S, stuck=SLG, stall=SLG, sensor_fail=SLG, remove_motor=SLG (SLG as AB..CD)"
+    "delay=S, stuck=SLG, stall=SLG, sensor_fail=SLG, remove_motor=SLG (SLG as AB..CD), "
+    "spike=P (sensor reads off by 30 deg with probability P)"
 )
 
 
@@ -70,7 +71,7 @@ def _slg_index(value: str, where: str) -> int:
 
 def parse_faults(items: list[str], ids: list[str]) -> dict[str, dict[str, str]]:
     """``["m1:drop=0.2", ...]`` -> ``{"m1": {"drop": "0.2"}}``, checked."""
-    known = {"drop", "corrupt", "delay", "stuck", "stall", "sensor_fail", "remove_motor"}
+    known = {"drop", "corrupt", "delay", "stuck", "stall", "sensor_fail", "remove_motor", "spike"}
     out: dict[str, dict[str, str]] = {}
     for item in items:
         module, _, knob = item.partition(":")
@@ -93,6 +94,8 @@ def _apply_faults(engine: Any, knobs: dict[str, str], where: str) -> None:
             engine.faults.corrupt_rx = engine.faults.corrupt_tx = float(knobs["corrupt"])
         if "delay" in knobs:
             engine.faults.delay_s = float(knobs["delay"])
+        if "spike" in knobs:
+            engine.faults.spike = _probability(knobs["spike"])
     except ValueError as exc:
         raise InputError(f"--fault {where}: {exc}") from exc
     if "stuck" in knobs:
@@ -103,6 +106,16 @@ def _apply_faults(engine: Any, knobs: dict[str, str], where: str) -> None:
         engine.faults.sensor_fail[_slg_index(knobs["sensor_fail"], where)] = (
             SensorStatus.SENSOR_NACK
         )
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value <= 1.0:
+        raise InputError(f"spike={text} is not a probability 0..1")
+    return value
 
 
 def _start(text: str | None) -> np.ndarray | None:
@@ -164,7 +177,8 @@ def _run_sim_firmware(args: argparse.Namespace, ids: list[str], faults: dict[str
         raise InputError("--tcp: not available with --firmware (the image speaks on a pty)")
     start_deg = [float(x) for x in args.start_deg.split(",")] if args.start_deg else None
     for mid, knobs in faults.items():
-        other = sorted(set(knobs) - set(_FIRMWARE_KNOBS) - {"remove_motor"})
+        other = sorted(set(knobs) - set(_FIRMWARE_KNOBS) - {"spike"})
+        other = [k for k in other if k != "remove_motor"]
         if other:
             raise InputError(f"--fault {mid}: {', '.join(other)} not available with --firmware")
     devices = []
@@ -180,6 +194,11 @@ def _run_sim_firmware(args: argparse.Namespace, ids: list[str], faults: dict[str
             for name, template in _FIRMWARE_KNOBS.items():
                 if name in knobs:
                     device.knob(template.format(i=_slg_index(knobs[name], mid)))
+            if "spike" in knobs:
+                try:
+                    device.knob(f"spike {_probability(knobs['spike'])}")
+                except InputError as exc:
+                    raise InputError(f"--fault {mid}: {exc}") from exc
         sys.stdout.write(json.dumps({"ports": {d.module_id: d.port for d in devices}}) + "\n")
         sys.stdout.flush()
         signal.signal(signal.SIGTERM, lambda *_: stop.set())

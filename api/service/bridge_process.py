@@ -121,8 +121,7 @@ class BridgeProcess:
         except (EOFError, OSError) as exc:
             self._process.join(timeout=5)
             raise BridgeError(
-                f"the bridge process ended before it was ready (exit code "
-                f"{self._process.exitcode})"
+                f"the bridge process ended before it was ready (exit code {self._process.exitcode})"
             ) from exc
         if first[0] != "ready":
             self._process.join(timeout=5)
