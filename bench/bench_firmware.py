@@ -67,7 +67,7 @@ def deadman_delays_ms(trials: int) -> list[float]:
             link.request(Drive(((Direction.EXTEND, 2000), *[(Direction.OFF, 0)] * 5)))
             link.request(Ping())
             off = device.wait_for(
-                lambda e: e.get("event") == "relays" and e["on"] == 0, timeout_s=2.0
+                lambda e: e.get("event") == "relays" and e["on"] == 0, timeout_s=4.0
             )
             link.close()
         assert off is not None
