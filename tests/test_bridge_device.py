@@ -58,7 +58,7 @@ class Device:
         self.at(0.06)  # past the boot delay: HELLO sent
 
     def _decode(self, data: bytes) -> list[tuple[int, Message]]:
-        out = []
+        out: list[tuple[int, Message]] = []
         for frame in self.decoder.feed(data):
             msg = decode_message(frame)
             if isinstance(msg, Hello | Event) and not isinstance(msg, Info):
