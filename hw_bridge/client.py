@@ -21,6 +21,7 @@ from topology.errors import DeviceFault, ProtocolError, SensorFault
 
 from .codes import (
     FAULTS_DEFINED,
+    HORIZON_MS,
     MOTOR_COUNT,
     NO_SLG,
     SLG_COUNT,
@@ -101,7 +102,9 @@ class ModuleClient:
         self.link = link
         self.calibration = calibration or SlgCalibration()
         self._read_seq: int | None = None
-        self._clock: deque[tuple[float, float]] = deque(maxlen=32)  # (round trip, offset)
+        # (round trip, offset) of the recent STATEs: few, since a simulated device's
+        # clock may drift against the host's when its machine is busy.
+        self._clock: deque[tuple[float, float]] = deque(maxlen=8)
         self._segment_id = 0
         self._last_t1_ms = 0
 
@@ -170,6 +173,11 @@ class ModuleClient:
         offset = min(self._clock)[1]
         return max(0, round((host_s + offset) * 1000.0))
 
+    def _latest_device_ms(self) -> int:
+        """The module's clock now, from the latest STATE alone (no older estimate)."""
+        _, offset = self._clock[-1]
+        return round((self.link.clock.now() + offset) * 1000.0)
+
     # ------------------------------------------------------ streaming
     def segment(self, t0_s: float, t1_s: float, mask: int, target_rad: npt.ArrayLike) -> Segment:
         """The SEGMENT for host times ``t0_s``..``t1_s`` towards calibrated angles."""
@@ -178,7 +186,9 @@ class ModuleClient:
         # The clock estimate may move by a millisecond between two segments: they
         # must still join without overlapping.
         t0_ms = max(self.device_ms(t0_s), self._last_t1_ms)
-        t1_ms = max(self.device_ms(t1_s), t0_ms + 1)
+        # Never past the horizon as the latest STATE places the module's clock.
+        latest = self._latest_device_ms() + HORIZON_MS - 200
+        t1_ms = max(min(self.device_ms(t1_s), latest), t0_ms + 1)
         self._last_t1_ms = t1_ms
         return Segment(self._segment_id, t0_ms, t1_ms, mask, raw)
 
