@@ -35,9 +35,9 @@ class LinkSettings:
     """Timing of a link (docs/protocol.md, sections 3, 5, 6). Seconds."""
 
     ack_timeout_s: float = 0.100
-    retries: int = 9
-    """10 transmissions, 1 s: a busy host machine can stall that long, and the module
-    tracks its queued setpoints (1.1 s ahead) meanwhile."""
+    retries: int = 13
+    """14 transmissions, 1.4 s, just inside the horizon: a busy host machine can stall
+    that long, and the module tracks its queued setpoints (1.1 s ahead) meanwhile."""
     boot_timeout_s: float = 3.0
     keepalive_s: float = 0.100
     max_latency_s: float = 0.250
