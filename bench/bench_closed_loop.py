@@ -76,6 +76,7 @@ def _host_python_devices(conn: Any, starts: dict[str, list[float]]) -> None:
     conn.send({m: server.modules[m].port for m in starts})
     conn.recv()
     server.stop()
+    conn.send({"errors": server.errors[:5], "max_gap_s": round(server.max_gap_s, 3)})
 
 
 @contextmanager
@@ -89,6 +90,10 @@ def python_devices(starts: dict[str, list[float]]) -> Iterator[dict[str, str]]:
         yield ours.recv()
     finally:
         ours.send("stop")
+        if ours.poll(10):
+            report = ours.recv()
+            if report["errors"] or report["max_gap_s"] > 0.5:
+                print("simulated devices:", report, file=sys.stderr)
         proc.join(timeout=10)
 
 
@@ -392,8 +397,8 @@ def main() -> int:
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"machine: {_cpu()}, {os.cpu_count()} cores; load before {load}")
     figures: dict[str, Any] = {}
-    if "pause" in only:
-        for kind in ("python", "firmware"):
+    if "pause" in only or "pause_python" in only:
+        for kind in ("python", "firmware") if "pause" in only else ("python",):
             figures[f"pause_{kind}"] = pause_runs(kind, args.runs)
             print(f"pause_{kind}", json.dumps(figures[f"pause_{kind}"]), flush=True)
     if "service" in only:
