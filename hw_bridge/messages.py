@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 from topology.errors import ProtocolError
 
 from .codes import (
-    CONNECTOR_COUNT,
     FAULTS_DEFINED,
     MAX_CONNECTOR_PHASE_MS,
     MAX_DRIVE_MS,
@@ -33,6 +32,7 @@ from .codes import (
     SensorStatus,
 )
 from .framing import Frame, encode_frame
+from .message_checks import check_connector, check_drive_entry, check_id, check_segment
 
 __all__ = [
     "MAX_CONNECTOR_PHASE_MS",
@@ -70,8 +70,6 @@ __all__ = [
     "decode_message",
     "encode_message",
 ]
-
-_ID_CHARS = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
 
 
 # --------------------------------------------------------------------- messages
@@ -126,7 +124,7 @@ class SetId:
     module_id: str
 
     def pack(self) -> bytes:
-        raw = _check_id(self.module_id.encode("ascii", "replace"), allow_empty=False)
+        raw = check_id(self.module_id.encode("ascii", "replace"), allow_empty=False)
         return bytes((len(raw),)) + raw
 
 
@@ -145,7 +143,7 @@ class Drive:
             raise ProtocolError(f"DRIVE needs {SLG_COUNT} entries, got {len(self.entries)}")
         out = bytearray()
         for index, (direction, duration_ms) in enumerate(self.entries):
-            _check_drive_entry(index, int(direction), duration_ms)
+            check_drive_entry(index, int(direction), duration_ms)
             out += struct.pack("<BH", int(direction), duration_ms)
         return bytes(out)
 
@@ -162,7 +160,7 @@ class ConnectorCommand:
     t3_ms: int = 0
 
     def pack(self) -> bytes:
-        _check_connector(self.connector, int(self.action), self.t1_ms, self.t2_ms, self.t3_ms)
+        check_connector(self.connector, int(self.action), self.t1_ms, self.t2_ms, self.t3_ms)
         return struct.pack(
             "<BBHHH", self.connector, int(self.action), self.t1_ms, self.t2_ms, self.t3_ms
         )
@@ -181,7 +179,7 @@ class Segment:
     target: tuple[int, ...]
 
     def pack(self) -> bytes:
-        _check_segment(self.t0_ms, self.t1_ms, self.mask, self.target)
+        check_segment(self.t0_ms, self.t1_ms, self.mask, self.target)
         return struct.pack(
             "<HIIB6H", self.segment_id & 0xFFFF, self.t0_ms, self.t1_ms, self.mask, *self.target
         )
@@ -229,7 +227,7 @@ class Hello:
     motor_mask: int = (1 << MOTOR_COUNT) - 1
 
     def pack(self) -> bytes:
-        raw = _check_id(self.module_id.encode("ascii", "replace"), allow_empty=True)
+        raw = check_id(self.module_id.encode("ascii", "replace"), allow_empty=True)
         major, minor, patch = self.firmware
         head = struct.pack(
             "<BBBBHB", major, minor, patch, int(self.reset_cause), self.motor_mask, len(raw)
@@ -329,54 +327,6 @@ Message = (
 )
 
 
-# ----------------------------------------------------------------- validation
-def _check_id(raw: bytes, *, allow_empty: bool) -> bytes:
-    if len(raw) > MAX_ID_LENGTH or (not raw and not allow_empty):
-        raise ProtocolError(f"module id must be 1..{MAX_ID_LENGTH} characters, got {raw!r}")
-    if not set(raw) <= _ID_CHARS:
-        raise ProtocolError(f"module id {raw!r} may hold only letters, digits, '_' and '-'")
-    return raw
-
-
-def _check_drive_entry(index: int, direction: int, duration_ms: int) -> None:
-    if direction not in (0, 1, 2):
-        raise ProtocolError(f"DRIVE entry {index}: direction {direction} is not 0, 1 or 2")
-    if direction == 0 and duration_ms != 0:
-        raise ProtocolError(f"DRIVE entry {index}: OFF must carry duration 0")
-    if direction != 0 and not 1 <= duration_ms <= MAX_DRIVE_MS:
-        raise ProtocolError(
-            f"DRIVE entry {index}: duration {duration_ms} ms outside 1..{MAX_DRIVE_MS}"
-        )
-
-
-def _check_segment(t0_ms: int, t1_ms: int, mask: int, target: tuple[int, ...]) -> None:
-    if len(target) != SLG_COUNT:
-        raise ProtocolError(f"SEGMENT needs {SLG_COUNT} targets, got {len(target)}")
-    if not 0 <= t0_ms < t1_ms <= 0xFFFFFFFF:
-        raise ProtocolError(f"SEGMENT: window {t0_ms}..{t1_ms} ms is empty or out of range")
-    if not 0 < mask < 1 << SLG_COUNT:
-        raise ProtocolError(f"SEGMENT: SLG mask 0x{mask:02X} selects none or a bit above 5")
-    bad = [i for i, raw in enumerate(target) if not 0 <= raw <= 4095]
-    if bad:
-        raise ProtocolError(f"SEGMENT: target of SLG index {bad[0]} is not a count 0..4095")
-
-
-def _check_connector(connector: int, action: int, t1: int, t2: int, t3: int) -> None:
-    if not 0 <= connector < CONNECTOR_COUNT:
-        raise ProtocolError(f"CONNECTOR: connector index {connector} is not 0..3")
-    times = (t1, t2, t3)
-    if any(not 0 <= t <= MAX_CONNECTOR_PHASE_MS for t in times):
-        raise ProtocolError(f"CONNECTOR: phase times {times} outside 0..{MAX_CONNECTOR_PHASE_MS}")
-    if action == ConnectorAction.ABORT and any(times):
-        raise ProtocolError("CONNECTOR: ABORT carries no phase times")
-    if action == ConnectorAction.LOCK and not any(times):
-        raise ProtocolError("CONNECTOR: LOCK needs a nonzero thrust, rotate or hold time")
-    if action == ConnectorAction.RELEASE and (t1 == 0 or t2 or t3):
-        raise ProtocolError("CONNECTOR: RELEASE needs t1 >= 1 ms and t2 = t3 = 0")
-    if action not in (0, 1, 2):
-        raise ProtocolError(f"CONNECTOR: action {action} is not 0, 1 or 2")
-
-
 # ------------------------------------------------------------------ decoding
 def _need(frame: Frame, size: int) -> None:
     if len(frame.payload) != size:
@@ -403,7 +353,7 @@ def _decode_hello(frame: Frame, cls: type[Hello]) -> Hello:
         raise ProtocolError(f"{_type_name(frame.type)} payload shorter than 7 bytes")
     major, minor, patch, cause, mask, n = struct.unpack_from("<BBBBHB", frame.payload)
     _need(frame, 7 + n)
-    raw = _check_id(frame.payload[7:], allow_empty=True)
+    raw = check_id(frame.payload[7:], allow_empty=True)
     return cls(raw.decode("ascii"), (major, minor, patch), ResetCause(cause & 0x1F), mask)
 
 
@@ -439,7 +389,7 @@ def _decode_state(frame: Frame) -> State:
 def _decode_segment(frame: Frame) -> Segment:
     _need(frame, 23)
     segment_id, t0, t1, mask, *target = struct.unpack("<HIIB6H", frame.payload)
-    _check_segment(t0, t1, mask, tuple(target))
+    check_segment(t0, t1, mask, tuple(target))
     return Segment(segment_id, t0, t1, mask, tuple(target))
 
 
@@ -448,7 +398,7 @@ def _decode_drive(frame: Frame) -> Drive:
     entries = []
     for i in range(SLG_COUNT):
         direction, duration = struct.unpack_from("<BH", frame.payload, 3 * i)
-        _check_drive_entry(i, direction, duration)
+        check_drive_entry(i, direction, duration)
         entries.append((Direction(direction), duration))
     return Drive(tuple(entries))
 
@@ -456,7 +406,7 @@ def _decode_drive(frame: Frame) -> Drive:
 def _decode_connector(frame: Frame) -> ConnectorCommand:
     _need(frame, 8)
     connector, action, t1, t2, t3 = struct.unpack("<BBHHH", frame.payload)
-    _check_connector(connector, action, t1, t2, t3)
+    check_connector(connector, action, t1, t2, t3)
     return ConnectorCommand(connector, ConnectorAction(action), t1, t2, t3)
 
 
@@ -464,7 +414,7 @@ def _decode_set_id(frame: Frame) -> SetId:
     if not frame.payload:
         raise ProtocolError("SET_ID payload is empty")
     _need(frame, 1 + frame.payload[0])
-    return SetId(_check_id(frame.payload[1:], allow_empty=False).decode("ascii"))
+    return SetId(check_id(frame.payload[1:], allow_empty=False).decode("ascii"))
 
 
 def decode_message(frame: Frame) -> Message:
