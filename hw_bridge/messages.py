@@ -1,4 +1,4 @@
-"""Messages of the MODUR bridge protocol version 1: types, codes and payload layouts.
+"""Messages of the MODUR bridge protocol version 2: types, codes and payload layouts.
 
 Sans-I/O like :mod:`hw_bridge.framing`. Multi-byte fields are little-endian (the
 AVR's order), the frame CRC included. ``docs/protocol.md`` is the
@@ -14,11 +14,12 @@ from dataclasses import dataclass, field
 from topology.errors import ProtocolError
 
 from .codes import (
-    CONNECTOR_COUNT,
+    FAULTS_DEFINED,
     MAX_CONNECTOR_PHASE_MS,
     MAX_DRIVE_MS,
     MAX_ID_LENGTH,
     MOTOR_COUNT,
+    NO_SLG,
     SLG_COUNT,
     ConnectorAction,
     ConnectorPhase,
@@ -31,6 +32,7 @@ from .codes import (
     SensorStatus,
 )
 from .framing import Frame, encode_frame
+from .message_checks import check_connector, check_drive_entry, check_id, check_segment
 
 __all__ = [
     "MAX_CONNECTOR_PHASE_MS",
@@ -48,6 +50,7 @@ __all__ = [
     "Event",
     "EventCode",
     "Fault",
+    "Halt",
     "Hello",
     "Info",
     "Message",
@@ -58,6 +61,7 @@ __all__ = [
     "Ping",
     "ReadState",
     "ResetCause",
+    "Segment",
     "SensorReading",
     "SensorStatus",
     "SetId",
@@ -66,8 +70,6 @@ __all__ = [
     "decode_message",
     "encode_message",
 ]
-
-_ID_CHARS = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
 
 
 # --------------------------------------------------------------------- messages
@@ -122,7 +124,7 @@ class SetId:
     module_id: str
 
     def pack(self) -> bytes:
-        raw = _check_id(self.module_id.encode("ascii", "replace"), allow_empty=False)
+        raw = check_id(self.module_id.encode("ascii", "replace"), allow_empty=False)
         return bytes((len(raw),)) + raw
 
 
@@ -141,7 +143,7 @@ class Drive:
             raise ProtocolError(f"DRIVE needs {SLG_COUNT} entries, got {len(self.entries)}")
         out = bytearray()
         for index, (direction, duration_ms) in enumerate(self.entries):
-            _check_drive_entry(index, int(direction), duration_ms)
+            check_drive_entry(index, int(direction), duration_ms)
             out += struct.pack("<BH", int(direction), duration_ms)
         return bytes(out)
 
@@ -158,10 +160,39 @@ class ConnectorCommand:
     t3_ms: int = 0
 
     def pack(self) -> bytes:
-        _check_connector(self.connector, int(self.action), self.t1_ms, self.t2_ms, self.t3_ms)
+        check_connector(self.connector, int(self.action), self.t1_ms, self.t2_ms, self.t3_ms)
         return struct.pack(
             "<BBHHH", self.connector, int(self.action), self.t1_ms, self.t2_ms, self.t3_ms
         )
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    """A setpoint segment: from ``t0_ms`` to ``t1_ms`` (device clock) the SLGs of
+    ``mask`` are driven towards ``target`` (AS5600 RAW ANGLE counts, SLG order)."""
+
+    TYPE = MsgType.SEGMENT
+    segment_id: int
+    t0_ms: int
+    t1_ms: int
+    mask: int
+    target: tuple[int, ...]
+
+    def pack(self) -> bytes:
+        check_segment(self.t0_ms, self.t1_ms, self.mask, self.target)
+        return struct.pack(
+            "<HIIB6H", self.segment_id & 0xFFFF, self.t0_ms, self.t1_ms, self.mask, *self.target
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class Halt:
+    """Empty the segment queue: every tracked SLG motor off, no fault latched."""
+
+    TYPE = MsgType.HALT
+
+    def pack(self) -> bytes:
+        return b""
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,12 +222,12 @@ class Hello:
 
     TYPE = MsgType.HELLO
     module_id: str
-    firmware: tuple[int, int, int] = (1, 0, 0)
+    firmware: tuple[int, int, int] = (2, 0, 0)
     reset_cause: ResetCause = ResetCause.POWER_ON
     motor_mask: int = (1 << MOTOR_COUNT) - 1
 
     def pack(self) -> bytes:
-        raw = _check_id(self.module_id.encode("ascii", "replace"), allow_empty=True)
+        raw = check_id(self.module_id.encode("ascii", "replace"), allow_empty=True)
         major, minor, patch = self.firmware
         head = struct.pack(
             "<BBBBHB", major, minor, patch, int(self.reset_cause), self.motor_mask, len(raw)
@@ -232,6 +263,18 @@ class State:
     motors_reverse: int
     phases: tuple[ConnectorPhase, ...]
     sensors: tuple[SensorReading, ...] = field(default_factory=tuple)
+    queued: int = 0
+    """Segments in the queue, the active one included."""
+    active_id: int = 0xFFFF
+    """The id of the segment being tracked now (0xFFFF: none)."""
+    rx_overruns: int = 0
+    """Bytes the device lost on receipt since reset (saturates at 65535)."""
+    rejected: int = 0
+    """Implausible sensor readings rejected and re-read since reset (saturates)."""
+    fault_slg: int = NO_SLG
+    """The SLG whose stall or sensor fault is latched (0xFF: none)."""
+    loops: int = 0
+    """Control passes since reset, modulo 65536 (the tracking rate is its slope)."""
 
     def pack(self) -> bytes:
         out = bytearray(
@@ -242,6 +285,15 @@ class State:
         out += bytes(int(p) for p in self.phases)
         for reading in self.sensors:
             out += struct.pack("<BH", int(reading.status), reading.raw)
+        out += struct.pack(
+            "<BHHHBH",
+            self.queued,
+            self.active_id,
+            min(self.rx_overruns, 0xFFFF),
+            min(self.rejected, 0xFFFF),
+            self.fault_slg,
+            self.loops & 0xFFFF,
+        )
         return bytes(out)
 
 
@@ -264,6 +316,8 @@ Message = (
     | SetId
     | Drive
     | ConnectorCommand
+    | Segment
+    | Halt
     | Ack
     | Nack
     | Hello
@@ -271,42 +325,6 @@ Message = (
     | State
     | Event
 )
-
-
-# ----------------------------------------------------------------- validation
-def _check_id(raw: bytes, *, allow_empty: bool) -> bytes:
-    if len(raw) > MAX_ID_LENGTH or (not raw and not allow_empty):
-        raise ProtocolError(f"module id must be 1..{MAX_ID_LENGTH} characters, got {raw!r}")
-    if not set(raw) <= _ID_CHARS:
-        raise ProtocolError(f"module id {raw!r} may hold only letters, digits, '_' and '-'")
-    return raw
-
-
-def _check_drive_entry(index: int, direction: int, duration_ms: int) -> None:
-    if direction not in (0, 1, 2):
-        raise ProtocolError(f"DRIVE entry {index}: direction {direction} is not 0, 1 or 2")
-    if direction == 0 and duration_ms != 0:
-        raise ProtocolError(f"DRIVE entry {index}: OFF must carry duration 0")
-    if direction != 0 and not 1 <= duration_ms <= MAX_DRIVE_MS:
-        raise ProtocolError(
-            f"DRIVE entry {index}: duration {duration_ms} ms outside 1..{MAX_DRIVE_MS}"
-        )
-
-
-def _check_connector(connector: int, action: int, t1: int, t2: int, t3: int) -> None:
-    if not 0 <= connector < CONNECTOR_COUNT:
-        raise ProtocolError(f"CONNECTOR: connector index {connector} is not 0..3")
-    times = (t1, t2, t3)
-    if any(not 0 <= t <= MAX_CONNECTOR_PHASE_MS for t in times):
-        raise ProtocolError(f"CONNECTOR: phase times {times} outside 0..{MAX_CONNECTOR_PHASE_MS}")
-    if action == ConnectorAction.ABORT and any(times):
-        raise ProtocolError("CONNECTOR: ABORT carries no phase times")
-    if action == ConnectorAction.LOCK and not any(times):
-        raise ProtocolError("CONNECTOR: LOCK needs a nonzero thrust, rotate or hold time")
-    if action == ConnectorAction.RELEASE and (t1 == 0 or t2 or t3):
-        raise ProtocolError("CONNECTOR: RELEASE needs t1 >= 1 ms and t2 = t3 = 0")
-    if action not in (0, 1, 2):
-        raise ProtocolError(f"CONNECTOR: action {action} is not 0, 1 or 2")
 
 
 # ------------------------------------------------------------------ decoding
@@ -335,12 +353,12 @@ def _decode_hello(frame: Frame, cls: type[Hello]) -> Hello:
         raise ProtocolError(f"{_type_name(frame.type)} payload shorter than 7 bytes")
     major, minor, patch, cause, mask, n = struct.unpack_from("<BBBBHB", frame.payload)
     _need(frame, 7 + n)
-    raw = _check_id(frame.payload[7:], allow_empty=True)
+    raw = check_id(frame.payload[7:], allow_empty=True)
     return cls(raw.decode("ascii"), (major, minor, patch), ResetCause(cause & 0x1F), mask)
 
 
 def _decode_state(frame: Frame) -> State:
-    _need(frame, 32)
+    _need(frame, 42)
     uptime, faults, on, rev = struct.unpack_from("<IHHH", frame.payload)
     phases = tuple(
         ConnectorPhase(_enum(ConnectorPhase, b, "connector phase")) for b in frame.payload[10:14]
@@ -349,7 +367,30 @@ def _decode_state(frame: Frame) -> State:
     for i in range(SLG_COUNT):
         status, raw = struct.unpack_from("<BH", frame.payload, 14 + 3 * i)
         sensors.append(SensorReading(SensorStatus(_enum(SensorStatus, status, "status")), raw))
-    return State(uptime, Fault(faults), on, rev, phases, tuple(sensors))
+    queued, active, overruns, rejected, fault_slg, loops = struct.unpack_from(
+        "<BHHHBH", frame.payload, 32
+    )
+    return State(
+        uptime,
+        Fault(faults),
+        on,
+        rev,
+        phases,
+        tuple(sensors),
+        queued,
+        active,
+        overruns,
+        rejected,
+        fault_slg,
+        loops,
+    )
+
+
+def _decode_segment(frame: Frame) -> Segment:
+    _need(frame, 23)
+    segment_id, t0, t1, mask, *target = struct.unpack("<HIIB6H", frame.payload)
+    check_segment(t0, t1, mask, tuple(target))
+    return Segment(segment_id, t0, t1, mask, tuple(target))
 
 
 def _decode_drive(frame: Frame) -> Drive:
@@ -357,7 +398,7 @@ def _decode_drive(frame: Frame) -> Drive:
     entries = []
     for i in range(SLG_COUNT):
         direction, duration = struct.unpack_from("<BH", frame.payload, 3 * i)
-        _check_drive_entry(i, direction, duration)
+        check_drive_entry(i, direction, duration)
         entries.append((Direction(direction), duration))
     return Drive(tuple(entries))
 
@@ -365,7 +406,7 @@ def _decode_drive(frame: Frame) -> Drive:
 def _decode_connector(frame: Frame) -> ConnectorCommand:
     _need(frame, 8)
     connector, action, t1, t2, t3 = struct.unpack("<BBHHH", frame.payload)
-    _check_connector(connector, action, t1, t2, t3)
+    check_connector(connector, action, t1, t2, t3)
     return ConnectorCommand(connector, ConnectorAction(action), t1, t2, t3)
 
 
@@ -373,7 +414,7 @@ def _decode_set_id(frame: Frame) -> SetId:
     if not frame.payload:
         raise ProtocolError("SET_ID payload is empty")
     _need(frame, 1 + frame.payload[0])
-    return SetId(_check_id(frame.payload[1:], allow_empty=False).decode("ascii"))
+    return SetId(check_id(frame.payload[1:], allow_empty=False).decode("ascii"))
 
 
 def decode_message(frame: Frame) -> Message:
@@ -383,11 +424,12 @@ def decode_message(frame: Frame) -> Message:
         ProtocolError: unknown type, wrong payload length or out-of-range field.
     """
     kind = _enum(MsgType, frame.type, "message type")
-    empty: dict[MsgType, type[Open | Ping | ReadState | Stop]] = {
+    empty: dict[MsgType, type[Open | Ping | ReadState | Stop | Halt]] = {
         MsgType.OPEN: Open,
         MsgType.PING: Ping,
         MsgType.READ_STATE: ReadState,
         MsgType.STOP: Stop,
+        MsgType.HALT: Halt,
     }
     if kind in empty:
         _need(frame, 0)
@@ -396,13 +438,15 @@ def decode_message(frame: Frame) -> Message:
     match kind:
         case MsgType.CLEAR_FAULTS:
             _need(frame, 2)
-            return ClearFaults(Fault(struct.unpack("<H", p)[0] & 0x3))
+            return ClearFaults(Fault(struct.unpack("<H", p)[0] & int(FAULTS_DEFINED)))
         case MsgType.SET_ID:
             return _decode_set_id(frame)
         case MsgType.DRIVE:
             return _decode_drive(frame)
         case MsgType.CONNECTOR:
             return _decode_connector(frame)
+        case MsgType.SEGMENT:
+            return _decode_segment(frame)
         case MsgType.ACK:
             _need(frame, 3)
             acked, faults = struct.unpack("<BH", p)
