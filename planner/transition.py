@@ -26,6 +26,7 @@ from planner.collide import Collider
 from planner.context import PlanContext, PlanState, StepDraft
 from planner.faces import axis_start, passes_condition_2, path_modules, solve_face
 from planner.paths import plan_motion
+from planner.relock import faces_aligned, touching_face
 from planner.sampling import densify, timed, verify
 from planner.space import MotionSpace
 from topology.errors import PathPlanningError, StructureError
@@ -58,14 +59,17 @@ class PreparedTransition:
         free: the motion space up to the approach state (faces kept apart).
         approach: (n, d) the checked approach from the approach state to contact.
         moving: the modules that move.
+        relock: the faces already touch, aligned: the connection is locked again
+            where it stands, with no motion (``free`` and ``approach`` unused).
     """
 
     spec: TransitionSpec
     before: PlanState
     after: PlanState
-    free: MotionSpace
+    free: MotionSpace | None
     approach: FloatArray
     moving: tuple[str, ...]
+    relock: bool = False
 
 
 def prepare_transition(
@@ -92,7 +96,21 @@ def prepare_transition(
         (mover, CONNECTOR_INDEX[spec.mover_connector]),
         (target, CONNECTOR_INDEX[spec.target_connector]),
     )
-    extra = [*state.touching, spec.connection]
+    touching = touching_face(state, spec)
+    if touching is not None:
+        if touching.deflection_quarters != spec.deflection_quarters:
+            return None  # the faces touch at another deflection
+        if faces_aligned(state, spec):
+            after = _after(state, spec, state.poses)
+            return (
+                None
+                if after is None
+                else PreparedTransition(
+                    spec, state, after, None, state.poses[:0, :0], (), relock=True
+                )
+            )
+    # a face touching again is exempt once (it is the connection about to be made)
+    extra = [*(c for c in state.touching if c is not touching), spec.connection]
     modules = path_modules(model, mover, target, max_path_modules)
     try:
         contact = MotionSpace(model, state.poses, modules, extra)
@@ -166,13 +184,19 @@ def finish_transition(ctx: PlanContext, prepared: PreparedTransition) -> StepDra
     Raises:
         PlanningTimeout, PlanningCancelled: the budget ran out.
     """
-    spec = prepared.spec
+    if prepared.relock or prepared.free is None:
+        return _draft(prepared, np.zeros(1), np.zeros((1, 0, 6)))
     try:
         path = plan_densified(ctx, prepared.free, prepared.approach[0])
     except PathPlanningError:
         return None
     full = np.vstack([path, prepared.approach[1:]])
     times, slg = timed(prepared.free, full, ctx.settings.motion)
+    return _draft(prepared, times, slg)
+
+
+def _draft(prepared: PreparedTransition, times: FloatArray, slg: FloatArray) -> StepDraft:
+    spec = prepared.spec
     return StepDraft(
         kind="transition",
         module_ids=prepared.moving,
@@ -186,7 +210,7 @@ def finish_transition(ctx: PlanContext, prepared: PreparedTransition) -> StepDra
         slg_rad=slg,
         connect=spec.connection,
         release=spec.released,
-        note=str(spec),
+        note=f"{spec}; the faces touch: locked again in place" if prepared.relock else str(spec),
     )
 
 
