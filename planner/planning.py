@@ -14,9 +14,9 @@ to the goal joint states when asked (:mod:`planner.rotation`), and writes the pl
 
 from __future__ import annotations
 
+import math
 import time
-from collections import Counter
-from collections.abc import Callable, Hashable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -27,6 +27,7 @@ from planner.budget import Budget, RunStats
 from planner.candidates import GoalMeasure, TransitionSpec, apply_transition, transition_candidates
 from planner.context import PlanContext, PlanState, StepDraft
 from planner.document import build_document
+from planner.invariants import impossibility
 from planner.options import ALL_MODULES, PlanOptions
 from planner.rotation import realize_rotation
 from planner.search import Candidate, search
@@ -60,15 +61,6 @@ def _without_released(topology: Topology) -> tuple[Topology, frozenset[Connectio
     return Topology(topology.module_ids, topology.docks, kept), faces
 
 
-def _dock_signature(topology: Topology, exact: bool) -> Counter[Hashable]:
-    out: Counter[Hashable] = Counter()
-    for c in topology.connections:
-        if c.a.is_dock or c.b.is_dock:
-            dock, end = (c.a, c.b) if c.a.is_dock else (c.b, c.a)
-            out[(dock.node, end.node if exact else "", end.connector, c.deflection_quarters)] += 1
-    return out
-
-
 def _check_problem(start: Configuration, goal: Configuration, options: PlanOptions) -> None:
     """Raise when the problem is malformed or has no plan for structural reasons."""
     problems = [f"start: {p}" for p in configuration_problems(start)]
@@ -78,7 +70,8 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
     n_start, n_goal = len(start.module_ids), len(goal.module_ids)
     if n_start != n_goal:
         raise InvalidProblem(
-            f"the start has {n_start} modules and the goal {n_goal}",
+            f"invariant 'module count': the start has {n_start} modules and the goal "
+            f"{n_goal}, and no move adds or removes one",
             [f"module counts differ: {n_start} != {n_goal}"],
         )
     exact = options.match == "exact"
@@ -88,7 +81,10 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
             "exact matching needs the same module ids", [f"ids only on one side: {only}"]
         )
     if {d.id: d for d in start.docks} != {d.id: d for d in goal.docks}:
-        raise InvalidProblem("the start and the goal have different docks", ["docks differ"])
+        raise InvalidProblem(
+            "invariant 'docks': the start and the goal have different docks, and docks never move",
+            ["docks differ"],
+        )
     unknown = [m for m in options.goal_joint_states if m not in goal.module_ids]
     if unknown and tuple(options.goal_joint_states) != ALL_MODULES:
         raise InvalidProblem(
@@ -97,16 +93,9 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
         )
     s_top, _ = _without_released(start.topology)
     g_top, _ = _without_released(goal.topology)
-    if _dock_signature(s_top, exact) != _dock_signature(g_top, exact):
-        raise NoPlanFound(
-            "no plan: the modules on docks differ between start and goal, and a "
-            "transition never releases a dock"
-        )
-    if len(s_top.connections) != len(g_top.connections):
-        raise NoPlanFound(
-            f"no plan: a transition keeps the number of connections, but the start has "
-            f"{len(s_top.connections)} and the goal {len(g_top.connections)}"
-        )
+    reason = impossibility(s_top, g_top, exact=exact)
+    if reason is not None:
+        raise NoPlanFound(f"no plan: {reason}")
 
 
 def _expand(measure: GoalMeasure) -> Callable[[_Node], Iterator[Candidate[TransitionSpec]]]:
@@ -139,10 +128,18 @@ def _another_alignment(spec: TransitionSpec) -> TransitionSpec | None:
     return replace(spec, attempt=spec.attempt + 1)
 
 
+#: A module whose SLG angles are all this near the goal's is not rotated (rad; the
+#: simulator's goal check allows 0.5 deg per SLG).
+SAME_JOINT_STATE_RAD = math.radians(0.01)
+
+
 def _goal_targets(
     final: PlanState, goal: Configuration, goal_topology: Topology, options: PlanOptions
 ) -> dict[str, np.ndarray]:
-    """Target pose parameters of the final state's modules, from the goal's joint states."""
+    """Target pose parameters of the final state's modules that must move to the goal's.
+
+    Modules already at their goal joint state are left out; none left, no rotation.
+    """
     wanted = options.goal_joint_states
     if not wanted:
         return {}
@@ -157,6 +154,10 @@ def _goal_targets(
     out: dict[str, np.ndarray] = {}
     for goal_id in names:
         module = mapping[goal_id]
+        if np.max(np.abs(final.configuration.slg_of(module) - goal.slg_of(goal_id))) <= (
+            SAME_JOINT_STATE_RAD
+        ):
+            continue  # already there: a rotation lists only the modules that move
         inp = final.model.input_connector[final.topology.index_of(module)]
         pose, _ = slg_to_pose(goal.slg_of(goal_id), inp)
         out[module] = pose

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Generic, Literal, TypeVar
@@ -47,7 +48,7 @@ from typing import Any, Generic, Literal, TypeVar
 import numpy as np
 
 from planner.budget import Budget, RunStats
-from topology.errors import NoPlanFound
+from topology.errors import NoPlanFound, PlanningTimeout
 
 __all__ = ["Candidate", "SearchResult", "Strategy", "search"]
 
@@ -94,6 +95,7 @@ class _Entry:
     action: Any = field(compare=False)
     g: float = field(compare=False)
     depth: int = field(compare=False)
+    h: float = field(compare=False, default=0.0)
 
 
 def _identity(node: Any) -> Any:
@@ -115,6 +117,7 @@ def search(
     progress: Callable[[dict[str, Any]], None] | None = None,
     confirm: Callable[[N, N], N | None] | None = None,
     retry: Callable[[A], A | None] | None = None,
+    weight: float = 1.0,
 ) -> SearchResult[N, A]:
     """Search from ``start`` to a node where ``is_goal`` holds.
 
@@ -129,6 +132,8 @@ def search(
         progress: called after each expansion with a small dict of counters.
         confirm: completes the edges of a goal path (see the module docstring).
         retry: another action for an edge ``confirm`` failed (module docstring).
+        weight: A* pops the smallest ``g + weight * h``; above 1 it is weighted A*,
+            whose path costs at most ``weight`` times the least (h admissible).
 
     Returns:
         The path found.
@@ -180,7 +185,8 @@ def search(
         goal_first = 0.0 if cand.goal_hint else 1.0
         if strategy == "bfs":
             return (float(depth), goal_first, cand.hint, float(rng.random()))
-        return (g + cand.heuristic, cand.heuristic, goal_first, cand.hint, float(rng.random()))
+        f = g + weight * cand.heuristic
+        return (f, cand.heuristic, goal_first, cand.hint, float(rng.random()))
 
     def push_children(index: int, g: float, depth: int) -> None:
         for cand in expand(nodes[index]):
@@ -192,58 +198,79 @@ def search(
                 cand.action,
                 g_child,
                 depth + 1,
+                cand.heuristic,
             )
             heapq.heappush(queue, entry)
             stats.nodes_generated += 1
 
-    if budget is not None:
-        budget.check()
-    if is_goal(start):
-        return SearchResult([start], [], 0.0, stats)
-    closed.add(keys[0])
-    push_children(0, 0.0, 0)
-    stats.nodes_expanded += 1
-    _report(progress, stats, queue, budget)
-    while queue:
+    best_h = [math.inf]
+
+    def exhausted(reason: str) -> NoPlanFound:
+        return _exhausted(reason, stats, best_h[0])
+
+    def run() -> SearchResult[N, A]:
         if budget is not None:
             budget.check()
-        if max_expansions is not None and stats.nodes_expanded >= max_expansions:
-            raise _exhausted(f"the expansion limit of {max_expansions} was reached", stats)
-        entry = heapq.heappop(queue)
-        if entry.parent in dead:
-            continue
-        child = realize(nodes[entry.parent], entry.action)
-        if child is None:
-            stats.nodes_rejected += 1
-            continue
-        child_key = key(child)
-        if child_key in closed:
-            continue
-        nodes.append(child)
-        parents.append((entry.parent, entry.action))
-        queued.append(entry)
-        keys.append(child_key)
-        index = len(nodes) - 1
-        children.setdefault(entry.parent, []).append(index)
-        if is_goal(child):
-            failed = confirm_path(index)
-            if failed is None:
-                return _result(nodes, parents, index, entry.g, stats)
-            stats.nodes_rejected += 1
-            drop(failed)
-            again = None if retry is None else retry(parents[failed][1])  # type: ignore[arg-type]
-            edge = queued[failed]
-            if again is not None and edge is not None:
-                heapq.heappush(
-                    queue,
-                    _Entry(edge.priority, next(counter), edge.parent, again, edge.g, edge.depth),
-                )
-            continue
-        closed.add(child_key)
-        push_children(index, entry.g, entry.depth)
+        if is_goal(start):
+            return SearchResult([start], [], 0.0, stats)
+        closed.add(keys[0])
+        push_children(0, 0.0, 0)
         stats.nodes_expanded += 1
         _report(progress, stats, queue, budget)
-    raise _exhausted("every reachable node was expanded and none is a goal", stats)
+        while queue:
+            if budget is not None:
+                budget.check()
+            if max_expansions is not None and stats.nodes_expanded >= max_expansions:
+                raise exhausted(f"the expansion limit of {max_expansions} was reached")
+            entry = heapq.heappop(queue)
+            if entry.parent in dead:
+                continue
+            child = realize(nodes[entry.parent], entry.action)
+            if child is None:
+                stats.nodes_rejected += 1
+                continue
+            child_key = key(child)
+            if child_key in closed:
+                continue
+            best_h[0] = min(best_h[0], entry.h)
+            nodes.append(child)
+            parents.append((entry.parent, entry.action))
+            queued.append(entry)
+            keys.append(child_key)
+            index = len(nodes) - 1
+            children.setdefault(entry.parent, []).append(index)
+            if is_goal(child):
+                failed = confirm_path(index)
+                if failed is None:
+                    return _result(nodes, parents, index, entry.g, stats)
+                stats.nodes_rejected += 1
+                drop(failed)
+                again = None if retry is None else retry(parents[failed][1])  # type: ignore[arg-type]
+                edge = queued[failed]
+                if again is not None and edge is not None:
+                    heapq.heappush(
+                        queue,
+                        _Entry(
+                            edge.priority,
+                            next(counter),
+                            edge.parent,
+                            again,
+                            edge.g,
+                            edge.depth,
+                            edge.h,
+                        ),
+                    )
+                continue
+            closed.add(child_key)
+            push_children(index, entry.g, entry.depth)
+            stats.nodes_expanded += 1
+            _report(progress, stats, queue, budget)
+        raise exhausted("every reachable node was expanded and none is a goal")
+
+    try:
+        return run()
+    except PlanningTimeout as exc:
+        raise PlanningTimeout(f"{exc}; {_describe(stats, best_h[0])}") from exc
 
 
 def _report(
@@ -265,8 +292,17 @@ def _report(
     )
 
 
-def _exhausted(reason: str, stats: RunStats) -> NoPlanFound:
-    exc = NoPlanFound(f"no plan found: {reason}")
+def _describe(stats: RunStats, best_h: float) -> str:
+    """The search's figures for an error message: what it did and how near it came."""
+    near = "none realised" if math.isinf(best_h) else f"{best_h:g}"
+    return (
+        f"{stats.nodes_expanded} nodes expanded, {stats.nodes_generated} generated, "
+        f"{stats.nodes_rejected} rejected, best h reached {near}"
+    )
+
+
+def _exhausted(reason: str, stats: RunStats, best_h: float = math.inf) -> NoPlanFound:
+    exc = NoPlanFound(f"no plan found: {reason} ({_describe(stats, best_h)})")
     exc.stats = stats  # type: ignore[attr-defined]
     return exc
 

@@ -45,6 +45,8 @@ __all__ = [
 
 #: Released faces farther apart than this have parted (the simulator's closure tolerance).
 PART_MM = 3.0
+#: A module whose SLG angles change less than this over a motion is not listed (rad).
+STILL_RAD = 1e-9
 #: How far (rad, per pose parameter, one standard deviation) another alignment starts.
 ALTERNATIVE_SPREAD_RAD = 0.3
 
@@ -197,9 +199,11 @@ def finish_transition(ctx: PlanContext, prepared: PreparedTransition) -> StepDra
 
 def _draft(prepared: PreparedTransition, times: FloatArray, slg: FloatArray) -> StepDraft:
     spec = prepared.spec
+    # list only the modules that move (the others hold still in the replay too)
+    moves = np.flatnonzero(np.ptp(slg, axis=0).max(axis=-1, initial=0.0) > STILL_RAD)
     return StepDraft(
         kind="transition",
-        module_ids=prepared.moving,
+        module_ids=tuple(prepared.moving[i] for i in moves),
         connectors=(
             (spec.mover, spec.mover_connector),
             (spec.target, spec.target_connector),
@@ -207,7 +211,7 @@ def _draft(prepared: PreparedTransition, times: FloatArray, slg: FloatArray) -> 
             (spec.mover, spec.mover_input),
         ),
         times_s=times,
-        slg_rad=slg,
+        slg_rad=slg[:, moves],
         connect=spec.connection,
         release=spec.released,
         note=f"{spec}; the faces touch: locked again in place" if prepared.relock else str(spec),
