@@ -2,6 +2,8 @@
 
     .venv/bin/python bench/make_walk_problems.py [--only NAME,...]
 
+Without ``--only`` it writes the problems not yet in the index; ``--only`` remakes those.
+
 Each problem starts from a chain of n modules on one dock (every module on C of the one
 before, the shape of ``tests/planner_problems.chain``) or from a tree (that chain after
 ``n // 3`` seeded transitions), then walks k transitions, each the first one realised
@@ -30,20 +32,20 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from planner.budget import Budget  # noqa: E402
-from planner.candidates import TransitionSpec, apply_transition, transition_candidates  # noqa: E402
-from planner.context import PlanContext, PlanSettings, PlanState  # noqa: E402
-from planner.relock import touching_face  # noqa: E402
-from planner.transition import realize_transition  # noqa: E402
+from planner.candidates import TransitionSpec  # noqa: E402
+from planner.context import PlanState  # noqa: E402
 from planner.validation import configuration_problems  # noqa: E402
+from planner.walks import WalkStuck, as_configuration, random_walk, walk_context  # noqa: E402
 from tests.planner_problems import chain  # noqa: E402
-from topology import Configuration, Topology  # noqa: E402
 from topology.convert import configuration_to_document, parse_configuration  # noqa: E402
 from topology.document import dump_document  # noqa: E402
 
 OUT = ROOT / "bench" / "walks"
-#: Candidates tried per step of a walk before it gives up.
+#: Candidates tried per step of a walk before it gives up; then the walk is drawn again
+#: from seed + SEED_STRIDE (the seed used is recorded), ATTEMPTS times at most.
 TRIES_PER_STEP = 120
+SEED_STRIDE = 1000
+ATTEMPTS = 4
 
 
 @dataclass(frozen=True)
@@ -77,44 +79,8 @@ def _move(spec: TransitionSpec) -> list[Any]:
     ]
 
 
-def walk(
-    state: PlanState, steps: int, rng: np.random.Generator, ctx: PlanContext
-) -> tuple[PlanState, list[list[Any]]]:
-    """``steps`` transitions to topologies not visited before (see the module docstring)."""
-    seen = {state.topology.canonical_key}
-    moves: list[list[Any]] = []
-    for step in range(steps):
-        candidates = transition_candidates(state.model)
-        tried = 0
-        for i in rng.permutation(len(candidates)):
-            spec = candidates[i]
-            if touching_face(state, spec) is not None:
-                continue
-            if apply_transition(state.topology, spec).canonical_key in seen:
-                continue
-            tried += 1
-            if tried > TRIES_PER_STEP:
-                break
-            done = realize_transition(ctx, state, spec)
-            if done is not None:
-                state = done[0]
-                seen.add(state.topology.canonical_key)
-                moves.append(_move(spec))
-                break
-        else:
-            raise SystemExit(f"step {step + 1}: no feasible transition to a new topology")
-        if len(moves) <= step:
-            raise SystemExit(f"step {step + 1}: none of {TRIES_PER_STEP} candidates realised")
-    return state, moves
-
-
 def _document(state: PlanState, name: str) -> str:
-    topo = state.topology
-    released = tuple(sorted(state.touching, key=str))
-    full = Topology(topo.module_ids, topo.docks, (*topo.connections, *released))
-    return dump_document(
-        configuration_to_document(Configuration(full, state.configuration.slg_rad, name=name))
-    )
+    return dump_document(configuration_to_document(as_configuration(state, name)))
 
 
 def _checked(text: str, what: str) -> str:
@@ -125,17 +91,29 @@ def _checked(text: str, what: str) -> str:
 
 
 def make(spec: Walk) -> dict[str, Any]:
+    """The problem of ``spec``; a walk that gets stuck is drawn again from the next seed."""
+    for attempt in range(ATTEMPTS):
+        try:
+            return _make(spec, spec.seed + SEED_STRIDE * attempt)
+        except WalkStuck as exc:
+            print(f"{spec.name}: seed {spec.seed + SEED_STRIDE * attempt}: {exc}", flush=True)
+    raise SystemExit(f"{spec.name}: every seed got stuck")
+
+
+def _make(spec: Walk, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
-    rng = np.random.default_rng(spec.seed)
-    ctx = PlanContext(settings=PlanSettings(), budget=Budget(max_time_s=3600.0), seed=spec.seed)
+    rng = np.random.default_rng(seed)
+    ctx = walk_context(seed)
     state = PlanState(chain(spec.modules))
     shaping: list[list[Any]] = []
     if spec.shape == "tree":
-        state, shaping = walk(state, spec.modules // 3, rng, ctx)
-        state = PlanState(state.configuration)  # the tree as a start: nothing touching
+        shaped = random_walk(state, spec.modules // 3, rng, ctx, tries_per_step=TRIES_PER_STEP)
+        state = PlanState(shaped.end.configuration)  # the tree as a start: nothing touching
+        shaping = [_move(m) for m in shaped.moves]
     start_text = _checked(_document(state, f"{spec.name}: start"), f"{spec.name} start")
-    goal_state, moves = walk(state, spec.transitions, rng, ctx)
-    goal_text = _checked(_document(goal_state, f"{spec.name}: goal"), f"{spec.name} goal")
+    walked = random_walk(state, spec.transitions, rng, ctx, tries_per_step=TRIES_PER_STEP)
+    moves = [_move(m) for m in walked.moves]
+    goal_text = _checked(_document(walked.end, f"{spec.name}: goal"), f"{spec.name} goal")
     folder = OUT / spec.name
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "start.json").write_text(start_text, encoding="utf-8")
@@ -146,7 +124,7 @@ def make(spec: Walk) -> dict[str, Any]:
         "shape": spec.shape,
         "modules": spec.modules,
         "transitions": spec.transitions,
-        "seed": spec.seed,
+        "seed": seed,
         "start": str(rel / "start.json"),
         "goal": str(rel / "goal.json"),
         "shaping_moves": shaping,
@@ -164,8 +142,8 @@ def main() -> None:
     index = json.loads(index_path.read_text()) if index_path.exists() else []
     by_name = {e["name"]: e for e in index}
     for spec in WALKS:
-        if wanted and spec.name not in wanted:
-            continue
+        if (wanted and spec.name not in wanted) or (not wanted and spec.name in by_name):
+            continue  # without --only, problems already written are kept
         entry = make(spec)
         by_name[spec.name] = entry
         print(f"wrote {spec.name} in {entry['made_in_s']} s", flush=True)

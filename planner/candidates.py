@@ -149,6 +149,17 @@ def _exact(conn: Connection) -> Hashable:
     return (n.a, n.b, n.deflection_quarters)
 
 
+def _attachments(topology: Topology) -> Counter[Hashable]:
+    """Tree edges between modules as (parent's connector, child's input, deflection)."""
+    tree = topology.tree
+    out: Counter[Hashable] = Counter()
+    for i, port in enumerate(tree.parent_port):
+        if port is not None and not port.is_dock:
+            quarters = topology.connections[tree.parent_connection[i]].deflection_quarters
+            out[(port.connector, tree.input_connector[i], quarters)] += 1
+    return out
+
+
 def _module_connections(topology: Topology) -> list[Connection]:
     return [c for c in topology.connections if not c.a.is_dock and not c.b.is_dock and c.locked]
 
@@ -166,7 +177,9 @@ class GoalMeasure:
     """The heuristics towards one goal topology, and the goal test.
 
     Two lower bounds of the transitions left, both admissible: the goal connections the
-    topology lacks (a transition makes one), and a third of the goal *module
+    topology lacks (a transition makes one; without loops, and up to renaming, counted
+    as attachments: the parent's connector, the child's input and the deflection, of
+    which a transition changes one, the mover's), and a third of the goal *module
     signatures* it lacks, rounded up (a transition changes the signatures of three
     modules: the mover, M_P and M_R). A module's signature lists its locked
     connections: its connector, the other end (a dock's id, or a module: by id only
@@ -182,6 +195,10 @@ class GoalMeasure:
         self.goal = goal
         self.match = match
         self._code = _signature if match == "renaming" else _exact
+        # Without loops every connection between modules is a tree edge (and stays one:
+        # a transition keeps the number of connections), so renaming can count them
+        # oriented, parent's connector first: a transition changes one such attachment.
+        self._oriented = match == "renaming" and not goal.tree.off_tree
         goal_counts = self.counts(goal)
         self._goal_counts = goal_counts.connections
         self._goal_signatures = goal_counts.signature_counts
@@ -207,8 +224,12 @@ class GoalMeasure:
                         self._end(str(end.connector), other, c.deflection_quarters)
                     )
         signatures = {m: tuple(sorted(v, key=repr)) for m, v in ends.items()}
+        if self._oriented and not topology.tree.off_tree:
+            connections = _attachments(topology)
+        else:
+            connections = Counter(self._code(c) for c in _module_connections(topology))
         return TopologyCounts(
-            Counter(self._code(c) for c in _module_connections(topology)),
+            connections,
             signatures,
             Counter(signatures.values()),
         )
@@ -222,8 +243,12 @@ class GoalMeasure:
     def child_measures(self, counts: TopologyCounts, spec: TransitionSpec) -> tuple[int, int]:
         """(heuristic, missing module signatures) after ``spec``, from the parent's counts."""
         after = counts.connections.copy()
-        after[self._code(spec.released)] -= 1
-        after[self._code(spec.connection)] += 1
+        if self._oriented:
+            after[(spec.parent.connector, spec.mover_input, spec.released_quarters)] -= 1
+            after[(spec.target_connector, spec.mover_connector, spec.deflection_quarters)] += 1
+        else:
+            after[self._code(spec.released)] -= 1
+            after[self._code(spec.connection)] += 1
         h_conn = _missing(self._goal_counts, after)
         q_old, q_new = spec.released_quarters, spec.deflection_quarters
         mover_in = Port(spec.mover, spec.mover_input)

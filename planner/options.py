@@ -32,6 +32,13 @@ class PlanOptions:
             configuration) the plan must reach at the end; ``("*",)`` for all, ``()``
             for none (then only the topology has to match).
         max_path_modules: modules on the kinematic path of a transition that may move.
+        heuristic: "matching" (modules out of place once the start's are matched to
+            the goal's, :mod:`planner.matching`; nodes keyed by module ids) or "counts"
+            (the connections and module signatures the topology lacks; nodes keyed up
+            to renaming).
+        weight: A* orders by ``g + weight * h``; 1 finds the fewest transitions among
+            those found feasible, above 1 (weighted A*) at most ``weight`` times as
+            many, usually much sooner.
         settings: the primitives' tunable defaults (OMPL time per motion, IK effort,
             the motion model, tolerances); ``ompl_planner`` above overrides theirs.
 
@@ -47,6 +54,8 @@ class PlanOptions:
     match: Literal["renaming", "exact"] = "renaming"
     goal_joint_states: tuple[str, ...] = ()
     max_path_modules: int = 4
+    heuristic: Literal["matching", "counts"] = "matching"
+    weight: float = 1.0
     settings: PlanSettings = field(default_factory=PlanSettings)
 
     def __post_init__(self) -> None:
@@ -68,4 +77,8 @@ class PlanOptions:
             raise InputError(f"match must be 'renaming' or 'exact', got {self.match!r}")
         if not isinstance(self.max_path_modules, int) or self.max_path_modules < 2:
             raise InputError(f"max_path_modules must be >= 2, got {self.max_path_modules}")
+        if self.heuristic not in ("matching", "counts"):
+            raise InputError(f"heuristic must be 'matching' or 'counts', got {self.heuristic!r}")
+        if not (isinstance(self.weight, int | float) and 1.0 <= self.weight <= 100.0):
+            raise InputError(f"weight must be a number in [1, 100], got {self.weight!r}")
         object.__setattr__(self, "goal_joint_states", tuple(self.goal_joint_states))

@@ -28,6 +28,7 @@ from planner.candidates import GoalMeasure, TransitionSpec, apply_transition, tr
 from planner.context import PlanContext, PlanState, StepDraft
 from planner.document import build_document
 from planner.invariants import impossibility
+from planner.matching import MatchedMeasure
 from planner.options import ALL_MODULES, PlanOptions
 from planner.rotation import realize_rotation
 from planner.search import Candidate, search
@@ -98,23 +99,50 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
         raise NoPlanFound(f"no plan: {reason}")
 
 
-def _expand(measure: GoalMeasure) -> Callable[[_Node], Iterator[Candidate[TransitionSpec]]]:
+def _expand(
+    measure: GoalMeasure, matched: MatchedMeasure | None
+) -> Callable[[_Node], Iterator[Candidate[TransitionSpec]]]:
     def expand(node: _Node) -> Iterator[Candidate[TransitionSpec]]:
         state = node.state
         model = state.model
         counts = measure.counts(state.topology)
-        _, conn_T = model.frames(state.poses)
+        centres, conn_T = model.frames(state.poses)
         topo = state.topology
+        wrong = matched.out_of_place(topo) if matched is not None else frozenset()
         for spec in transition_candidates(model):
             h, missing = measure.child_measures(counts, spec)
+            hint = 0.0
+            if matched is not None:
+                h = max(h, matched.child_h(wrong, spec))
+                hint = _repair_distance(matched, topo, centres, wrong, spec)
             a = model.port_frame(conn_T, Port(spec.mover, spec.mover_connector))
             b = model.port_frame(conn_T, Port(spec.target, spec.target_connector))
-            # ties: fewer missing module signatures first, then the nearer faces
-            hint = 1e4 * missing + float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+            # ties: fewer missing module signatures first, then the nearer faces (and a
+            # module out of place taken nearer its goal place)
+            hint += 1e4 * missing + float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
             goal = h == 0 and measure.is_goal(apply_transition(topo, spec))
             yield Candidate(action=spec, cost=1.0, heuristic=float(h), hint=hint, goal_hint=goal)
 
     return expand
+
+
+def _repair_distance(
+    matched: MatchedMeasure,
+    topology: Topology,
+    centres: np.ndarray,
+    wrong: frozenset[str],
+    spec: TransitionSpec,
+) -> float:
+    """For a module out of place moved elsewhere than its goal place: how far (mm) its
+    new parent is from its goal parent, so that detours towards the goal come first."""
+    if spec.mover not in wrong or matched.is_goal_move(spec):
+        return 0.0
+    parent = matched.want[spec.mover][0]
+    if parent not in topology.module_ids:
+        return 0.0
+    return float(
+        np.linalg.norm(centres[topology.index_of(spec.target)] - centres[topology.index_of(parent)])
+    )
 
 
 #: Alignments tried for one transition whose motion OMPL cannot plan (the first included).
@@ -201,6 +229,9 @@ def plan(
     start_topology, touching = _without_released(start.topology)
     goal_topology, _ = _without_released(goal.topology)
     measure = GoalMeasure(goal_topology, options.match)
+    matched = None
+    if options.heuristic == "matching":
+        matched = MatchedMeasure(start_topology, goal_topology, exact=options.match == "exact")
     first = _Node(PlanState(start.with_topology(start_topology), touching))
 
     def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
@@ -220,10 +251,10 @@ def plan(
 
     result = search(
         first,
-        expand=_expand(measure),
+        expand=_expand(measure, matched),
         realize=realize,
         is_goal=lambda n: measure.is_goal(n.state.topology),
-        key=lambda n: measure.key(n.state.topology),
+        key=(lambda n: n.state.topology) if matched else lambda n: measure.key(n.state.topology),
         strategy=options.planner,
         max_expansions=options.max_expansions,
         budget=budget,
@@ -232,6 +263,7 @@ def plan(
         progress=progress,
         confirm=confirm,
         retry=_another_alignment,
+        weight=options.weight,
     )
     drafts = [n.draft for n in result.nodes if n.draft is not None]
     targets = _goal_targets(result.nodes[-1].state, goal, goal_topology, options)

@@ -1,0 +1,177 @@
+"""The planner on random walks (bench/walks/walks.json), variants side by side.
+
+    .venv/bin/python bench/bench_walks.py [--variants today,counts,matching,matching-w2]
+        [--time-limit 60] [--time-limit-large 120] [--only NAME,...] [--json FILE]
+        [--plot FILE.png]
+
+Every variant plans every problem (seed 0) in a process of its own, one problem after
+another; the first plan of each process (the paper's transition, compiled kernels
+loading) is not counted. Every plan is replayed by the simulator (``kinematics.replay``,
+the goal topology). ``today`` is the planner of another revision (``--today-rev``,
+default ``main``), unpacked from git into a temporary folder and run with its defaults;
+the others are this tree's planner with ``PlanOptions`` overrides:
+
+* ``counts``: A* on the counting heuristic, nodes keyed up to renaming (today's search
+  with re-locking and the invariants);
+* ``matching``: A* on the modules out of place under a start-to-goal matching;
+* ``matching-w2``: the same, weighted A* with weight 2.
+
+Problems of 20 modules get ``--time-limit-large``. The table gives, per cell (shape,
+n, k), each variant's outcome, time and plan length against the walk's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "today": {},
+    "counts": {"heuristic": "counts"},
+    "matching": {"heuristic": "matching"},
+    "matching-w2": {"heuristic": "matching", "weight": 2.0},
+}
+
+
+def _worker(root: Path, entries: list[dict[str, Any]], overrides: dict[str, Any]) -> None:
+    """Plan each problem with the planner under ``root``; one JSON line per problem."""
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    sys.path.insert(0, str(root))
+    from kinematics.replay import replay
+    from planner import PlanOptions, plan
+    from topology.convert import parse_configuration
+    from topology.errors import PlanningError
+
+    def load(rel: str, base: Path) -> Any:
+        return parse_configuration((base / rel).read_bytes())
+
+    warm_start = load("examples/paper_transition/start.json", ROOT)
+    warm_goal = load("examples/paper_transition/goal.json", ROOT)
+    t0 = time.perf_counter()
+    plan(warm_start, warm_goal, PlanOptions(time_limit_s=60.0))
+    print(json.dumps({"warm_up_s": time.perf_counter() - t0}), flush=True)
+    for entry in entries:
+        start, goal = load(entry["start"], ROOT), load(entry["goal"], ROOT)
+        options = PlanOptions(seed=0, time_limit_s=entry["time_limit_s"], **overrides)
+        t0 = time.perf_counter()
+        out: dict[str, Any] = {"name": entry["name"]}
+        try:
+            doc = plan(start, goal, options)
+        except PlanningError as exc:
+            out.update(solved=False, time_s=time.perf_counter() - t0, reason=str(exc)[:300])
+        else:
+            report = replay(doc)
+            transitions = sum(s.kind == "transition" for s in doc.steps)
+            out.update(
+                solved=True,
+                time_s=float(doc.stats["time_s"]),
+                transitions=transitions,
+                expanded=doc.stats["nodes_expanded"],
+                ik_calls=doc.stats["ik_calls"],
+                replay_ok=report.ok,
+            )
+        print(json.dumps(out), flush=True)
+
+
+def _today(rev: str, into: Path) -> Path:
+    """Unpack revision ``rev`` of the project into ``into``."""
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def _run_variant(
+    name: str, root: Path, entries: list[dict[str, Any]], overrides: dict[str, Any]
+) -> dict[str, dict[str, Any]]:
+    payload = json.dumps({"root": str(root), "entries": entries, "overrides": overrides})
+    proc = subprocess.run(
+        [sys.executable, __file__, "--worker"],
+        input=payload,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    results: dict[str, dict[str, Any]] = {}
+    for line in proc.stdout.splitlines():
+        if line.startswith("{"):
+            row = json.loads(line)
+            if "name" in row:
+                results[row["name"]] = row
+            else:
+                print(f"{name}: first plan of the process {row['warm_up_s']:.2f} s", flush=True)
+    if proc.returncode != 0:
+        print(f"{name}: worker exited {proc.returncode}: {proc.stderr[-600:]}", flush=True)
+    return results
+
+
+def _cell(row: dict[str, Any] | None, walk: int) -> str:
+    if row is None:
+        return "-"
+    if not row["solved"]:
+        return f"no ({row['time_s']:.0f} s)"
+    extra = row["transitions"] - walk
+    replayed = "" if row["replay_ok"] else ", replay FAILED"
+    return f"{row['time_s']:.1f} s, {row['transitions']} ({extra:+d}){replayed}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--variants", default=",".join(VARIANTS))
+    parser.add_argument("--today-rev", default="main", help="revision of 'today'")
+    parser.add_argument("--time-limit", type=float, default=60.0, help="s per problem")
+    parser.add_argument("--time-limit-large", type=float, default=120.0, help="s, n = 20")
+    parser.add_argument("--only", default="", help="comma-separated problem names")
+    parser.add_argument("--json", default="", help="write every run to this file")
+    parser.add_argument("--plot", default="", help="write the figure to this PNG")
+    args = parser.parse_args()
+    if args.worker:
+        job = json.loads(sys.stdin.read())
+        _worker(Path(job["root"]), job["entries"], job["overrides"])
+        return
+    index = json.loads((ROOT / "bench/walks/walks.json").read_text())
+    wanted = set(filter(None, args.only.split(",")))
+    entries = [
+        {**e, "time_limit_s": args.time_limit_large if e["modules"] >= 20 else args.time_limit}
+        for e in index
+        if not wanted or e["name"] in wanted
+    ]
+    with open("/proc/loadavg") as f:
+        print(f"load average before: {f.read().split()[:3]}", flush=True)
+    runs: dict[str, dict[str, dict[str, Any]]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in filter(None, args.variants.split(",")):
+            root = _today(args.today_rev, Path(tmp)) if name == "today" else ROOT
+            t0 = time.perf_counter()
+            runs[name] = _run_variant(name, root, entries, VARIANTS[name])
+            print(f"{name}: {time.perf_counter() - t0:.0f} s in all", flush=True)
+    with open("/proc/loadavg") as f:
+        print(f"load average after: {f.read().split()[:3]}", flush=True)
+    names = list(runs)
+    print("| problem | n | k | " + " | ".join(names) + " |")
+    print("|---|---|---|" + "---|" * len(names))
+    for e in entries:
+        k = len(e["walk_moves"])
+        cells = [_cell(runs[v].get(e["name"]), k) for v in names]
+        print(f"| {e['name']} | {e['modules']} | {k} | " + " | ".join(cells) + " |")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"entries": entries, "runs": runs}, indent=1))
+    if args.plot:
+        from bench_walks_plot import plot
+
+        plot(entries, runs, Path(args.plot))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""A matching of the start's modules to the goal's, and the heuristic it gives.
+
+A transition changes the *attachment* of exactly one module, the mover's: which
+module (or dock) it hangs on, at which of that module's connectors, by which of its
+own, at which deflection. Its subtree keeps theirs, M_P and M_R keep theirs. So once
+every start module is matched to a goal module, the modules whose attachment differs
+from their match's are a lower bound of the transitions left to reach the goal *as
+matched* (admissible, and consistent: a transition changes the count by at most one),
+and each of them has one move that puts it in place: its *goal move*.
+
+The matching: the identity when the start and the goal name the same modules (the
+goal was written from the start, or ``match="exact"``); otherwise the modules at the
+same place (the same path of attachments from a dock) are matched top-down, and the
+rest in the order of their attachment's kind, then of their ids. Up to renaming, the
+goal reached may be matched otherwise: the search tests the goal up to renaming, so it
+only stops sooner.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+
+from planner.candidates import TransitionSpec
+from topology.configuration import Topology
+
+__all__ = ["Attachment", "MatchedMeasure", "attachments", "match_modules"]
+
+#: (parent module id or dock id, the parent's connector or None, own input, quarters)
+Attachment = tuple[str, str | None, str | None, int]
+
+
+def attachments(topology: Topology) -> dict[str, Attachment]:
+    """Every module's attachment along the spanning tree (locked connections)."""
+    tree = topology.tree
+    out: dict[str, Attachment] = {}
+    for i, m in enumerate(topology.module_ids):
+        port = tree.parent_port[i]
+        if port is None:
+            continue
+        quarters = topology.connections[tree.parent_connection[i]].deflection_quarters
+        out[m] = (port.node, port.connector, tree.input_connector[i], quarters)
+    return out
+
+
+def _places(topology: Topology) -> dict[str, tuple[Hashable, ...]]:
+    """Each module's place: the attachments' kinds along its path from a dock."""
+    att = attachments(topology)
+    tree = topology.tree
+    out: dict[str, tuple[Hashable, ...]] = {}
+    for i in tree.order:
+        m = topology.module_ids[i]
+        parent, pc, ic, q = att[m]
+        up = () if tree.parent_module[i] < 0 else out[parent]
+        root = parent if tree.parent_module[i] < 0 else ""
+        out[m] = (*up, (root, pc, ic, q))
+    return out
+
+
+def match_modules(start: Topology, goal: Topology) -> dict[str, str]:
+    """Start module id -> goal module id (see the module docstring)."""
+    if set(start.module_ids) == set(goal.module_ids):
+        return {m: m for m in start.module_ids}
+    s_places, g_places = _places(start), _places(goal)
+    by_place: dict[tuple[Hashable, ...], list[str]] = {}
+    for g in sorted(goal.module_ids):
+        by_place.setdefault(g_places.get(g, ()), []).append(g)
+    out: dict[str, str] = {}
+    for m in sorted(start.module_ids, key=lambda x: (len(s_places.get(x, ())), x)):
+        same = by_place.get(s_places.get(m, ()), [])
+        if same:
+            out[m] = same.pop(0)
+    left = sorted(g for g in goal.module_ids if g not in set(out.values()))
+    kind = {g: repr(g_places.get(g, ())[-1:]) for g in left}
+    left.sort(key=lambda g: (kind[g], g))
+    rest = sorted(
+        (m for m in start.module_ids if m not in out),
+        key=lambda m: (repr(s_places.get(m, ())[-1:]), m),
+    )
+    out.update(zip(rest, left, strict=True))
+    return out
+
+
+class MatchedMeasure:
+    """Modules out of place under a matching (see the module docstring).
+
+    Args:
+        start: the start topology (its module ids are the search's).
+        goal: the goal topology.
+        exact: the goal's module ids count (the matching is the identity).
+    """
+
+    def __init__(self, start: Topology, goal: Topology, *, exact: bool = False) -> None:
+        pi = {m: m for m in start.module_ids} if exact else match_modules(start, goal)
+        back = {g: m for m, g in pi.items()}
+        self.matching = pi
+        self.want: dict[str, Attachment] = {}
+        goal_att = attachments(goal)
+        for m, g in pi.items():
+            parent, pc, ic, q = goal_att[g]
+            self.want[m] = (back.get(parent, parent), pc, ic, q)
+
+    def out_of_place(self, topology: Topology) -> frozenset[str]:
+        """The modules whose attachment is not their match's."""
+        have = attachments(topology)
+        return frozenset(m for m, a in self.want.items() if have.get(m) != a)
+
+    def child_h(self, wrong: frozenset[str], spec: TransitionSpec) -> int:
+        """The count after ``spec`` from the parent's modules out of place."""
+        placed = (
+            spec.target,
+            spec.target_connector,
+            spec.mover_connector,
+            spec.deflection_quarters,
+        )
+        now_right = self.want[spec.mover] == placed
+        was_wrong = spec.mover in wrong
+        return len(wrong) - int(was_wrong and now_right) + int(not was_wrong and not now_right)
+
+    def is_goal_move(self, spec: TransitionSpec) -> bool:
+        """Whether ``spec`` puts its mover where the matching wants it."""
+        placed = (
+            spec.target,
+            spec.target_connector,
+            spec.mover_connector,
+            spec.deflection_quarters,
+        )
+        return self.want[spec.mover] == placed
