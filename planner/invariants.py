@@ -171,8 +171,8 @@ def impossibility(start: Topology, goal: Topology, *, exact: bool) -> str | None
     n_start, n_goal = _locked_between_modules(start), _locked_between_modules(goal)
     if n_start != n_goal:
         return (
-            f"invariant 'connections': a transition keeps the number of locked connections "
-            f"between modules, but the start has {n_start} and the goal {n_goal}"
+            f"invariant 'connections': a transition keeps the number of connections "
+            f"between modules, but the start has {n_start} locked and the goal {n_goal}"
         )
     s_groups, g_groups = docked_groups(start), docked_groups(goal)
     s_docks, g_docks = [g.docks for g in s_groups], [g.docks for g in g_groups]
@@ -201,13 +201,13 @@ def _class_problem(
     g_mods = [m for i in members for m in g_groups[i].modules]
     if len(members) < len(s_groups):
         counts = ", ".join(
-            f"{s_groups[i].name}: {len(s_groups[i].modules)} -> {len(g_groups[i].modules)}"
-            for i in members
+            f"{g.name}: {len(g.modules)} -> {len(h.modules)}"
+            for g, h in zip(s_groups, g_groups, strict=True)
         )
         reach = (
-            f"no module can cross between the groups on {names} and the others: the dock "
-            f"modules are farther apart than a chain of the modules they can hold reaches "
-            f"(2 L per connection)"
+            f"no module can cross between the group(s) on {names} and the others: their "
+            f"dock modules are farther apart than a chain of the modules they can hold "
+            f"reaches (2 L = {2 * TABLE_I.L_mm:.2f} mm per connection)"
         )
         if len(s_mods) != len(g_mods):
             return f"invariant 'reach between groups': {reach}; modules (start -> goal) {counts}"

@@ -22,8 +22,8 @@ __all__ = ["RELOCK_ANGLE_RAD", "RELOCK_POSITION_MM", "faces_aligned", "touching_
 
 #: Touching faces closer than this are locked again where they stand (far inside the
 #: simulator's alignment check of 3 mm, 2 deg axis and 5 deg deflection).
-RELOCK_POSITION_MM = 1.0
-RELOCK_ANGLE_RAD = math.radians(1.0)
+RELOCK_POSITION_MM = 0.5
+RELOCK_ANGLE_RAD = math.radians(0.2)
 
 
 def touching_face(state: PlanState, spec: TransitionSpec) -> Connection | None:

@@ -118,6 +118,11 @@ def _check_state(
     return frames
 
 
+def _pair(a: Port, b: Port) -> tuple[Port, Port]:
+    """Two faces in one order, so that a pair is found however it is written."""
+    return (a, b) if a <= b else (b, a)
+
+
 def _locked(topology: Topology) -> Topology:
     kept = tuple(c for c in topology.connections if c.locked)
     return Topology(topology.module_ids, topology.docks, kept)
@@ -133,7 +138,7 @@ def check_plan(
 ) -> Configuration:
     """Check every waypoint and connection of ``document``; returns the final configuration."""
     current = configuration_from_document(document_from_data(document.start))
-    touching = {(c.a, c.b) for c in current.connections if not c.locked}
+    touching = {_pair(c.a, c.b) for c in current.connections if not c.locked}
     current = current.with_topology(
         Topology(
             current.module_ids, current.docks, tuple(c for c in current.connections if c.locked)
@@ -145,7 +150,7 @@ def check_plan(
         if step.connect is not None:
             a = Port(step.connect.modules[0], step.connect.connectors[0])
             b = Port(step.connect.modules[1], step.connect.connectors[1])
-            pending.add((a, b))
+            pending.add(_pair(a, b))
         for w, waypoint in enumerate(step.waypoints):
             assert set(waypoint.slg_deg) == set(step.modules), f"step {k} waypoint {w}: modules"
             current = current.with_joint_states(
@@ -173,7 +178,8 @@ def check_plan(
             )
             topo = topo.disconnect(old_a)
             current = current.with_topology(topo)
-            touching.add((old.a, old.b))
+            touching.add(_pair(old.a, old.b))
+            touching.discard(_pair(a, b))  # touching faces locked again
     goal_locked = Topology(
         goal.module_ids, goal.docks, tuple(c for c in goal.connections if c.locked)
     )
