@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -25,7 +26,7 @@ def two_groups(n_a: int, n_b: int, apart_mm: float) -> Configuration:
     for dock, n, name in (("left", n_a, "a"), ("right", n_b, "b")):
         mods = [f"{name}{k + 1}" for k in range(n)]
         conns.append(Connection(Port(dock), Port(mods[0], "D")))
-        conns += [Connection(Port(p, "C"), Port(c, "D")) for p, c in zip(mods, mods[1:])]
+        conns += [Connection(Port(p, "C"), Port(c, "D")) for p, c in itertools.pairwise(mods)]
         ids += mods
     topo = Topology(tuple(ids), docks, tuple(conns))
     return Configuration(topo, _slg(*([CHAIN_POSE] * len(ids))))
