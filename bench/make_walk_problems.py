@@ -6,13 +6,12 @@ Without ``--only`` it writes the problems not yet in the index; ``--only`` remak
 
 Each problem starts from a chain of n modules on one dock (every module on C of the one
 before, the shape of ``tests/planner_problems.chain``) or from a tree (that chain after
-``n // 3`` seeded transitions), then walks k transitions, each the first one realised
-(inverse kinematics and an OMPL motion, the planner's own primitives) in a seeded random
-order among those that lead to a topology the walk has not visited and that do not lock
-touching faces again (which would undo the move before). The goal is the walk's end,
-written with the released faces that still touch. Every start and goal passes the
-validation ``modur validate`` does. The seeds, the moves and the time taken are recorded in
-``bench/walks/walks.json``, which ``bench/bench_walks.py`` reads.
+``n // 3`` seeded transitions, with the released faces still touching), then walks k
+transitions with :func:`planner.walks.random_walk` (each realised with the planner's own
+primitives, to a topology not visited before, never locking touching faces again). The
+goal is the walk's end, written with the released faces that still touch. Every start
+and goal passes the validation ``modur validate`` does. The seeds, the moves and the
+time taken are recorded in ``bench/walks/walks.json``, which ``bench/bench_walks.py`` reads.
 """
 
 from __future__ import annotations
@@ -108,7 +107,7 @@ def _make(spec: Walk, seed: int) -> dict[str, Any]:
     shaping: list[list[Any]] = []
     if spec.shape == "tree":
         shaped = random_walk(state, spec.modules // 3, rng, ctx, tries_per_step=TRIES_PER_STEP)
-        state = PlanState(shaped.end.configuration)  # the tree as a start: nothing touching
+        state = shaped.end  # the tree as a start, with the faces its moves left touching
         shaping = [_move(m) for m in shaped.moves]
     start_text = _checked(_document(state, f"{spec.name}: start"), f"{spec.name} start")
     walked = random_walk(state, spec.transitions, rng, ctx, tries_per_step=TRIES_PER_STEP)

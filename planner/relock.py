@@ -13,17 +13,18 @@ from __future__ import annotations
 
 import math
 
-from planner.alignment import face_error
+from kinematics.alignment import AlignmentTolerances, measure_alignment
 from planner.candidates import TransitionSpec
 from planner.context import PlanState
 from topology.parts import Connection, Port
 
-__all__ = ["RELOCK_ANGLE_RAD", "RELOCK_POSITION_MM", "faces_aligned", "touching_face"]
+__all__ = ["RELOCK_TOLERANCES", "faces_aligned", "touching_face"]
 
 #: Touching faces closer than this are locked again where they stand (far inside the
 #: simulator's alignment check of 3 mm, 2 deg axis and 5 deg deflection).
-RELOCK_POSITION_MM = 0.5
-RELOCK_ANGLE_RAD = math.radians(0.2)
+RELOCK_TOLERANCES = AlignmentTolerances(
+    position_mm=0.5, axis_rad=math.radians(0.2), deflection_rad=math.radians(0.2)
+)
 
 
 def touching_face(state: PlanState, spec: TransitionSpec) -> Connection | None:
@@ -41,5 +42,5 @@ def faces_aligned(state: PlanState, spec: TransitionSpec) -> bool:
     _, conn_T = model.frames(state.poses)
     mover = model.port_frame(conn_T, Port(spec.mover, spec.mover_connector))
     target = model.port_frame(conn_T, Port(spec.target, spec.target_connector))
-    err = face_error(mover, target, spec.deflection_quarters * math.pi / 2)
-    return err.within(RELOCK_POSITION_MM, RELOCK_ANGLE_RAD)
+    err = measure_alignment(target, mover, expected_quarters=spec.deflection_quarters)
+    return bool(err.within(RELOCK_TOLERANCES))

@@ -13,7 +13,7 @@ from planner import ALL_MODULES, PlanOptions, plan
 from planner.budget import Budget
 from planner.candidates import transition_candidates
 from planner.context import PlanContext, PlanSettings, PlanState
-from planner.planning import _without_released
+from planner.reconfigure import _without_released
 from planner.relock import touching_face
 from planner.transition import prepare_transition
 from tests.plan_checks import check_plan

@@ -55,11 +55,8 @@ class _Node:
 def _without_released(topology: Topology) -> tuple[Topology, frozenset[Connection]]:
     """The topology without released connections, and those between modules (touching)."""
     released = [c for c in topology.connections if not c.locked]
-    if not released:
-        return topology, frozenset()
-    kept = tuple(c for c in topology.connections if c.locked)
     faces = frozenset(c for c in released if not c.a.is_dock and not c.b.is_dock)
-    return Topology(topology.module_ids, topology.docks, kept), faces
+    return topology.locked_only(), faces
 
 
 def _check_problem(start: Configuration, goal: Configuration, options: PlanOptions) -> None:
@@ -92,8 +89,7 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
             f"goal_joint_states names modules the goal does not have: {unknown}",
             [f"goal_joint_states: no goal module {m!r}" for m in unknown],
         )
-    s_top, _ = _without_released(start.topology)
-    g_top, _ = _without_released(goal.topology)
+    s_top, g_top = start.topology.locked_only(), goal.topology.locked_only()
     reason = impossibility(s_top, g_top, exact=exact)
     if reason is not None:
         raise NoPlanFound(f"no plan: {reason}")
@@ -227,7 +223,7 @@ def plan(
     stats = RunStats()
     ctx = PlanContext(settings=settings, budget=budget, seed=options.seed, stats=stats)
     start_topology, touching = _without_released(start.topology)
-    goal_topology, _ = _without_released(goal.topology)
+    goal_topology = goal.topology.locked_only()
     measure = GoalMeasure(goal_topology, options.match)
     matched = None
     if options.heuristic == "matching":
