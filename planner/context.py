@@ -135,8 +135,9 @@ class PlanContext:
         self.seed = int(seed)
         self.stats = stats if stats is not None else RunStats()
         self._calls = 0
-        #: (id of a state, faces) -> (that state, position-and-axis solution or None)
-        self.axis_cache: dict[tuple[int, Any], tuple[PlanState, FloatArray | None]] = {}
+        #: local key of two faces (planner.move_cache) -> their position-and-axis
+        #: alignment, or None when it cannot be reached
+        self.axis_cache: dict[Any, FloatArray | None] = {}
 
     @cached_property
     def table(self) -> WorkspaceTable:

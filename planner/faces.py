@@ -187,14 +187,18 @@ def axis_start(
     space: MotionSpace,
     ends: tuple[tuple[int, int], tuple[int, int]],
 ) -> FloatArray | None:
-    """The position-and-axis alignment shared by the four deflections (cached per state).
+    """The position-and-axis alignment shared by the four deflections.
 
-    None when even that cannot be reached: then no deflection can.
+    None when even that cannot be reached: then no deflection can. Cached for the run
+    by the local kinematic chain (:func:`planner.move_cache.local_key`), so nodes that
+    differ only away from the path between the faces share one solve.
     """
-    key = (id(state), ends)
-    hit = ctx.axis_cache.get(key)
-    if hit is not None and hit[0] is state:
-        return hit[1]
+    from planner.move_cache import local_key  # it builds on path_modules above
+
+    key = local_key(state, space, ends)
+    if key in ctx.axis_cache:
+        ctx.stats.extra["axis_cache_hits"] = ctx.stats.extra.get("axis_cache_hits", 0) + 1
+        return ctx.axis_cache[key]
     outcome = solve_face(ctx, space, ends, None, 0.0, space.q0)
-    ctx.axis_cache[key] = (state, outcome.q)
+    ctx.axis_cache[key] = outcome.q
     return outcome.q

@@ -37,8 +37,8 @@ class PlanOptions:
             (the connections and module signatures the topology lacks; nodes keyed up
             to renaming).
         weight: A* orders by ``g + weight * h``; 1 finds the fewest transitions among
-            those found feasible, above 1 (weighted A*) at most ``weight`` times as
-            many, usually much sooner.
+            those found feasible, above 1 (weighted A*, the default 2) at most
+            ``weight`` times as many, usually much sooner.
         settings: the primitives' tunable defaults (OMPL time per motion, IK effort,
             the motion model, tolerances); ``ompl_planner`` above overrides theirs.
 
@@ -55,7 +55,7 @@ class PlanOptions:
     goal_joint_states: tuple[str, ...] = ()
     max_path_modules: int = 4
     heuristic: Literal["matching", "counts"] = "matching"
-    weight: float = 1.0
+    weight: float = 2.0
     settings: PlanSettings = field(default_factory=PlanSettings)
 
     def __post_init__(self) -> None:
