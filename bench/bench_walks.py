@@ -57,7 +57,10 @@ def _worker(root: Path, entries: list[dict[str, Any]], overrides: dict[str, Any]
     warm_start = load("examples/paper_transition/start.json", ROOT)
     warm_goal = load("examples/paper_transition/goal.json", ROOT)
     t0 = time.perf_counter()
-    plan(warm_start, warm_goal, PlanOptions(time_limit_s=60.0))
+    try:  # compiles the kernels when their cache is cold (a fresh checkout: minutes)
+        plan(warm_start, warm_goal, PlanOptions(time_limit_s=1800.0))
+    except PlanningError as exc:
+        print(f"warm-up plan failed: {exc}", file=sys.stderr)
     print(json.dumps({"warm_up_s": time.perf_counter() - t0}), flush=True)
     for entry in entries:
         start, goal = load(entry["start"], ROOT), load(entry["goal"], ROOT)

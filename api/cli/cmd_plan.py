@@ -55,6 +55,21 @@ def register(sub: Any) -> None:
         help="search nodes to expand at most (default %(default)s)",
     )
     parser.add_argument(
+        "--heuristic",
+        choices=("matching", "counts"),
+        default="matching",
+        help="A*'s heuristic: modules out of place under a start-to-goal matching "
+        "(default) or the connections the topology lacks",
+    )
+    parser.add_argument(
+        "--weight",
+        type=float,
+        default=2.0,
+        metavar="W",
+        help="weighted A*: plans at most W times the fewest transitions found feasible; "
+        "1 for the fewest (default %(default)g)",
+    )
+    parser.add_argument(
         "--match",
         choices=("renaming", "exact"),
         default="renaming",
@@ -100,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         max_expansions=args.max_expansions,
         match=args.match,
+        heuristic=args.heuristic,
+        weight=args.weight,
         goal_joint_states=goal_joints_arg(args.goal_joints) or (),
     )
     document = plan(start, goal, options)
