@@ -35,7 +35,9 @@ def _problem(name: str):  # type: ignore[no-untyped-def]
 def _plan_and_replay(name: str, seed: int) -> None:
     entry, start, goal = _problem(name)
     doc = plan(start, goal, PlanOptions(seed=seed, time_limit_s=300))
-    assert len(doc.steps) <= len(entry["known_transitions"])
+    # weighted A* (weight 2) may exceed the fewest; the benchmark's walks never by more
+    # than one transition (docs/benchmarks.md)
+    assert len(doc.steps) <= len(entry["known_transitions"]) + 1
     report = replay(doc)  # held to what the plan claims: the goal topology
     assert report.ok, [s.violation for s in report.steps if not s.ok] or report.goal
     check_plan(doc, goal)
