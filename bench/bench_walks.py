@@ -133,6 +133,9 @@ def main() -> None:
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--today-rev", default="main", help="revision of 'today'")
+    parser.add_argument(
+        "--today-root", default="", help="an unpacked checkout to run as 'today' instead"
+    )
     parser.add_argument("--time-limit", type=float, default=60.0, help="s per problem")
     parser.add_argument("--time-limit-large", type=float, default=120.0, help="s, n = 20")
     parser.add_argument("--only", default="", help="comma-separated problem names")
@@ -155,7 +158,11 @@ def main() -> None:
     runs: dict[str, dict[str, dict[str, Any]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in filter(None, args.variants.split(",")):
-            root = _today(args.today_rev, Path(tmp)) if name == "today" else ROOT
+            root = ROOT
+            if name == "today":
+                root = (
+                    Path(args.today_root) if args.today_root else _today(args.today_rev, Path(tmp))
+                )
             t0 = time.perf_counter()
             runs[name] = _run_variant(name, root, entries, VARIANTS[name])
             print(f"{name}: {time.perf_counter() - t0:.0f} s in all", flush=True)
