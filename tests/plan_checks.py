@@ -95,7 +95,10 @@ def check_plan(
             current = current.with_joint_states(
                 {m: np.radians(v) for m, v in waypoint.slg_deg.items()}
             )
-            frames = _check_state(current, touching | pending, f"step {k} waypoint {w}")
+            # a face about to be mated no longer touches the one it was released from
+            # (the motion parted them; the collision test would find it otherwise)
+            near = {t for t in touching if not any(set(t) & set(q) for q in pending)}
+            frames = _check_state(current, near | pending, f"step {k} waypoint {w}")
             slg = np.radians([waypoint.slg_deg[m] for m in step.modules])
             if previous is not None:
                 change = float(np.max(np.abs(slg - previous[1])))
