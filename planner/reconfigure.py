@@ -14,9 +14,9 @@ to the goal joint states when asked (:mod:`planner.rotation`), and writes the pl
 
 from __future__ import annotations
 
+import math
 import time
-from collections import Counter
-from collections.abc import Callable, Hashable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -27,6 +27,8 @@ from planner.budget import Budget, RunStats
 from planner.candidates import GoalMeasure, TransitionSpec, apply_transition, transition_candidates
 from planner.context import PlanContext, PlanState, StepDraft
 from planner.document import build_document
+from planner.invariants import impossibility
+from planner.matching import MatchedMeasure
 from planner.options import ALL_MODULES, PlanOptions
 from planner.rotation import realize_rotation
 from planner.search import Candidate, search
@@ -57,15 +59,6 @@ def _without_released(topology: Topology) -> tuple[Topology, frozenset[Connectio
     return topology.locked_only(), faces
 
 
-def _dock_signature(topology: Topology, exact: bool) -> Counter[Hashable]:
-    out: Counter[Hashable] = Counter()
-    for c in topology.connections:
-        if c.a.is_dock or c.b.is_dock:
-            dock, end = (c.a, c.b) if c.a.is_dock else (c.b, c.a)
-            out[(dock.node, end.node if exact else "", end.connector, c.deflection_quarters)] += 1
-    return out
-
-
 def _check_problem(start: Configuration, goal: Configuration, options: PlanOptions) -> None:
     """Raise when the problem is malformed or has no plan for structural reasons."""
     problems = [f"start: {p}" for p in configuration_problems(start)]
@@ -75,7 +68,8 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
     n_start, n_goal = len(start.module_ids), len(goal.module_ids)
     if n_start != n_goal:
         raise InvalidProblem(
-            f"the start has {n_start} modules and the goal {n_goal}",
+            f"invariant 'module count': the start has {n_start} modules and the goal "
+            f"{n_goal}, and no move adds or removes one",
             [f"module counts differ: {n_start} != {n_goal}"],
         )
     exact = options.match == "exact"
@@ -85,7 +79,10 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
             "exact matching needs the same module ids", [f"ids only on one side: {only}"]
         )
     if {d.id: d for d in start.docks} != {d.id: d for d in goal.docks}:
-        raise InvalidProblem("the start and the goal have different docks", ["docks differ"])
+        raise InvalidProblem(
+            "invariant 'docks': the start and the goal have different docks, and docks never move",
+            ["docks differ"],
+        )
     unknown = [m for m in options.goal_joint_states if m not in goal.module_ids]
     if unknown and tuple(options.goal_joint_states) != ALL_MODULES:
         raise InvalidProblem(
@@ -93,35 +90,55 @@ def _check_problem(start: Configuration, goal: Configuration, options: PlanOptio
             [f"goal_joint_states: no goal module {m!r}" for m in unknown],
         )
     s_top, g_top = start.topology.locked_only(), goal.topology.locked_only()
-    if _dock_signature(s_top, exact) != _dock_signature(g_top, exact):
-        raise NoPlanFound(
-            "no plan: the modules on docks differ between start and goal, and a "
-            "transition never releases a dock"
-        )
-    if len(s_top.connections) != len(g_top.connections):
-        raise NoPlanFound(
-            f"no plan: a transition keeps the number of connections, but the start has "
-            f"{len(s_top.connections)} and the goal {len(g_top.connections)}"
-        )
+    reason = impossibility(s_top, g_top, exact=exact)
+    if reason is not None:
+        raise NoPlanFound(f"no plan: {reason}")
 
 
-def _expand(measure: GoalMeasure) -> Callable[[_Node], Iterator[Candidate[TransitionSpec]]]:
+def _expand(
+    measure: GoalMeasure, matched: MatchedMeasure | None
+) -> Callable[[_Node], Iterator[Candidate[TransitionSpec]]]:
     def expand(node: _Node) -> Iterator[Candidate[TransitionSpec]]:
         state = node.state
         model = state.model
         counts = measure.counts(state.topology)
-        _, conn_T = model.frames(state.poses)
+        centres, conn_T = model.frames(state.poses)
         topo = state.topology
+        wrong = matched.out_of_place(topo) if matched is not None else frozenset()
         for spec in transition_candidates(model):
             h, missing = measure.child_measures(counts, spec)
+            hint = 0.0
+            if matched is not None:
+                h = max(h, matched.child_h(wrong, spec))
+                hint = _repair_distance(matched, topo, centres, wrong, spec)
             a = model.port_frame(conn_T, Port(spec.mover, spec.mover_connector))
             b = model.port_frame(conn_T, Port(spec.target, spec.target_connector))
-            # ties: fewer missing module signatures first, then the nearer faces
-            hint = 1e4 * missing + float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+            # ties: fewer missing module signatures first, then the nearer faces (and a
+            # module out of place taken nearer its goal place)
+            hint += 1e4 * missing + float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
             goal = h == 0 and measure.is_goal(apply_transition(topo, spec))
             yield Candidate(action=spec, cost=1.0, heuristic=float(h), hint=hint, goal_hint=goal)
 
     return expand
+
+
+def _repair_distance(
+    matched: MatchedMeasure,
+    topology: Topology,
+    centres: np.ndarray,
+    wrong: frozenset[str],
+    spec: TransitionSpec,
+) -> float:
+    """For a module out of place moved elsewhere than its goal place: how far (mm) its
+    new parent is from its goal parent, so that detours towards the goal come first."""
+    if spec.mover not in wrong or matched.is_goal_move(spec):
+        return 0.0
+    parent = matched.want[spec.mover][0]
+    if parent not in topology.module_ids:
+        return 0.0
+    return float(
+        np.linalg.norm(centres[topology.index_of(spec.target)] - centres[topology.index_of(parent)])
+    )
 
 
 #: Alignments tried for one transition whose motion OMPL cannot plan (the first included).
@@ -135,10 +152,18 @@ def _another_alignment(spec: TransitionSpec) -> TransitionSpec | None:
     return replace(spec, attempt=spec.attempt + 1)
 
 
+#: A module whose SLG angles are all this near the goal's is not rotated (rad; the
+#: simulator's goal check allows 0.5 deg per SLG).
+SAME_JOINT_STATE_RAD = math.radians(0.01)
+
+
 def _goal_targets(
     final: PlanState, goal: Configuration, goal_topology: Topology, options: PlanOptions
 ) -> dict[str, np.ndarray]:
-    """Target pose parameters of the final state's modules, from the goal's joint states."""
+    """Target pose parameters of the final state's modules that must move to the goal's.
+
+    Modules already at their goal joint state are left out; none left, no rotation.
+    """
     wanted = options.goal_joint_states
     if not wanted:
         return {}
@@ -153,6 +178,10 @@ def _goal_targets(
     out: dict[str, np.ndarray] = {}
     for goal_id in names:
         module = mapping[goal_id]
+        if np.max(np.abs(final.configuration.slg_of(module) - goal.slg_of(goal_id))) <= (
+            SAME_JOINT_STATE_RAD
+        ):
+            continue  # already there: a rotation lists only the modules that move
         inp = final.model.input_connector[final.topology.index_of(module)]
         pose, _ = slg_to_pose(goal.slg_of(goal_id), inp)
         out[module] = pose
@@ -196,6 +225,9 @@ def plan(
     start_topology, touching = _without_released(start.topology)
     goal_topology = goal.topology.locked_only()
     measure = GoalMeasure(goal_topology, options.match)
+    matched = None
+    if options.heuristic == "matching":
+        matched = MatchedMeasure(start_topology, goal_topology, exact=options.match == "exact")
     first = _Node(PlanState(start.with_topology(start_topology), touching))
 
     def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
@@ -215,10 +247,10 @@ def plan(
 
     result = search(
         first,
-        expand=_expand(measure),
+        expand=_expand(measure, matched),
         realize=realize,
         is_goal=lambda n: measure.is_goal(n.state.topology),
-        key=lambda n: measure.key(n.state.topology),
+        key=(lambda n: n.state.topology) if matched else lambda n: measure.key(n.state.topology),
         strategy=options.planner,
         max_expansions=options.max_expansions,
         budget=budget,
@@ -227,6 +259,7 @@ def plan(
         progress=progress,
         confirm=confirm,
         retry=_another_alignment,
+        weight=options.weight,
     )
     drafts = [n.draft for n in result.nodes if n.draft is not None]
     targets = _goal_targets(result.nodes[-1].state, goal, goal_topology, options)

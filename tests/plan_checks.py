@@ -66,6 +66,11 @@ def _check_state(
     return fk
 
 
+def _pair(a: Port, b: Port) -> tuple[Port, Port]:
+    """Two faces in one order, so that a pair is found however it is written."""
+    return (a, b) if a <= b else (b, a)
+
+
 def check_plan(
     document: PlanDocument,
     goal: Configuration,
@@ -76,7 +81,7 @@ def check_plan(
 ) -> Configuration:
     """Check every waypoint and connection of ``document``; returns the final configuration."""
     current = configuration_from_document(document_from_data(document.start))
-    touching = {(c.a, c.b) for c in current.connections if not c.locked}
+    touching = {_pair(c.a, c.b) for c in current.connections if not c.locked}
     current = current.with_topology(current.topology.locked_only())
     for k, step in enumerate(document.steps):
         previous = None
@@ -84,13 +89,16 @@ def check_plan(
         if step.connect is not None:
             a = Port(step.connect.modules[0], step.connect.connectors[0])
             b = Port(step.connect.modules[1], step.connect.connectors[1])
-            pending.add((a, b))
+            pending.add(_pair(a, b))
         for w, waypoint in enumerate(step.waypoints):
             assert set(waypoint.slg_deg) == set(step.modules), f"step {k} waypoint {w}: modules"
             current = current.with_joint_states(
                 {m: np.radians(v) for m, v in waypoint.slg_deg.items()}
             )
-            frames = _check_state(current, touching | pending, f"step {k} waypoint {w}")
+            # a face about to be mated no longer touches the one it was released from
+            # (the motion parted them; the collision test would find it otherwise)
+            near = {t for t in touching if not any(set(t) & set(q) for q in pending)}
+            frames = _check_state(current, near | pending, f"step {k} waypoint {w}")
             slg = np.radians([waypoint.slg_deg[m] for m in step.modules])
             if previous is not None:
                 change = float(np.max(np.abs(slg - previous[1])))
@@ -112,7 +120,8 @@ def check_plan(
             )
             topo = topo.disconnect(old_a)
             current = current.with_topology(topo)
-            touching.add((old.a, old.b))
+            touching.add(_pair(old.a, old.b))
+            touching.discard(_pair(a, b))  # touching faces locked again
     assert same_topology(current.topology, goal.topology.locked_only()), (
         "the plan does not end at the goal"
     )

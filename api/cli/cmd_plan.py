@@ -59,6 +59,19 @@ def register(sub: Any) -> None:
         help="search nodes to expand at most (default 1000)",
     )
     parser.add_argument(
+        "--heuristic",
+        choices=("matching", "counts"),
+        help="A*'s heuristic: modules out of place under a start-to-goal matching "
+        "(default) or the connections the topology lacks",
+    )
+    parser.add_argument(
+        "--weight",
+        type=float,
+        metavar="W",
+        help="weighted A*: plans at most W times the fewest transitions found feasible; "
+        "1 for the fewest (default 2)",
+    )
+    parser.add_argument(
         "--match",
         choices=("renaming", "exact"),
         help="match the goal up to renaming modules (default) or by module id",
@@ -116,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "max_expansions": args.max_expansions,
         "match": args.match,
+        "heuristic": args.heuristic,
+        "weight": args.weight,
         "goal_joint_states": goal_joints_arg(args.goal_joints),
     }
     options = PlanOptions(**{name: value for name, value in given.items() if value is not None})
