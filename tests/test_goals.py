@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 
 from planner import PlanOptions, plan_to_goal
 from tests.planner_problems import paper_goal, paper_start
-from tests.service_fixtures import plan_request, service_client, wait_final
+from tests.service_fixtures import BASE_URL, plan_request, service_client, wait_final
 from tests.test_cli_plan import run
 from topology.convert import configuration_to_document
 from topology.document import ConfigurationDocument, dump_document
@@ -107,7 +107,7 @@ def test_the_real_service_plans_a_topology_only_goal(tmp_path: Path) -> None:
 
     app = create_app(ServiceSettings(db_path=tmp_path / "db.sqlite3"))
     start = configuration_to_document(paper_start()).model_dump(mode="json", exclude_none=True)
-    with TestClient(app, raise_server_exceptions=False) as real:
+    with TestClient(app, base_url=BASE_URL, raise_server_exceptions=False) as real:
         r = real.post("/plans", json={"start": start, "goal": _topology_only_goal(), "seed": 4})
         assert r.status_code == 202, r.text
         done = wait_final(real, r.headers["location"], timeout_s=300.0)
