@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -153,6 +154,12 @@ def test_invalid_problem_is_a_failed_plan(client: TestClient) -> None:
 def test_cancel_stops_a_running_planner(client: TestClient) -> None:
     location = client.post("/plans", json=plan_request(max_expansions=100_000)).headers["location"]
     wait_status(client, location, "running")
+    # cancel a planner that is seen working (its first progress report stored), not one
+    # still loading: on a busy machine the report can come a few seconds after "running"
+    deadline = time.monotonic() + 30
+    while "nodes_expanded" not in client.get(location).json()["stats"]:
+        assert time.monotonic() < deadline, "no progress report within 30 s"
+        time.sleep(0.05)
     r = client.post(location + "/cancel", headers=JSON)
     assert r.status_code in (200, 202) and r.json()["cancel_requested"] is True
     done = wait_final(client, location, timeout_s=5.0)
