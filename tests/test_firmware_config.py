@@ -28,12 +28,6 @@ OFF = (Direction.OFF, 0)
 GENERATOR = FIRMWARE_DIR / "tools" / "gen_channel_map.py"
 
 
-@pytest.fixture(scope="module")
-def build() -> FirmwareBuild:
-    need_tool("avr-gcc", "gcc-avr")
-    return build_firmware()
-
-
 def _open(port: str) -> Link:
     link = Link(SerialTransport(port))
     link.open()

@@ -10,15 +10,13 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from hw_bridge.codes import ConnectorPhase, Fault, NackReason, ResetCause, SensorStatus
-from hw_bridge.firmware_sim import FirmwareBuild, FirmwareDevice, build_firmware
-from hw_bridge.firmware_sim import start_firmware_device as start
+from hw_bridge.firmware_sim import FirmwareDevice
 from hw_bridge.framing import Frame, FrameDecoder, encode_frame
 from hw_bridge.link import Link
 from hw_bridge.messages import (
@@ -40,7 +38,6 @@ from hw_bridge.messages import (
     decode_message,
 )
 from hw_bridge.transport import SerialTransport
-from tests.system_tools import need_tool
 from topology.errors import DeviceRebooted
 
 pytestmark = pytest.mark.firmware
@@ -50,27 +47,6 @@ VECTORS: dict[str, Any] = json.loads(
 )
 OFF = (Direction.OFF, 0)
 LSB_DEG = 360.0 / 4096.0
-
-
-@pytest.fixture(scope="module")
-def build() -> FirmwareBuild:
-    need_tool("avr-gcc", "gcc-avr")
-    return build_firmware()
-
-
-@pytest.fixture
-def device(build: FirmwareBuild) -> Iterator[FirmwareDevice]:
-    dev = start("m7", build=build)
-    yield dev
-    dev.close()
-
-
-@pytest.fixture
-def link(device: FirmwareDevice) -> Iterator[Link]:
-    lk = Link(SerialTransport(device.port), expect_id="m7")
-    lk.open()
-    yield lk
-    lk.close()
 
 
 class RawPort:

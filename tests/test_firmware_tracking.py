@@ -6,43 +6,18 @@ harness's events (simulated nanoseconds)."""
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 
 import pytest
 
 from hw_bridge.codes import Fault, NackReason, SensorStatus
-from hw_bridge.firmware_sim import FirmwareBuild, FirmwareDevice, build_firmware
-from hw_bridge.firmware_sim import start_firmware_device as start
+from hw_bridge.firmware_sim import FirmwareDevice
 from hw_bridge.framing import Frame, encode_frame
 from hw_bridge.link import Link
 from hw_bridge.messages import Ack, Direction, Drive, Nack, Ping, ReadState, Segment, State
 from hw_bridge.sim.tracker import wrap_counts
-from hw_bridge.transport import SerialTransport
-from tests.system_tools import need_tool
 
 pytestmark = pytest.mark.firmware
 OFF = (Direction.OFF, 0)
-
-
-@pytest.fixture(scope="module")
-def build() -> FirmwareBuild:
-    need_tool("avr-gcc", "gcc-avr")
-    return build_firmware()
-
-
-@pytest.fixture
-def device(build: FirmwareBuild) -> Iterator[FirmwareDevice]:
-    dev = start("m7", build=build)
-    yield dev
-    dev.close()
-
-
-@pytest.fixture
-def link(device: FirmwareDevice) -> Iterator[Link]:
-    lk = Link(SerialTransport(device.port), expect_id="m7")
-    lk.open()
-    yield lk
-    lk.close()
 
 
 def _state(link: Link) -> State:
