@@ -1,8 +1,9 @@
 """Write random-walk planning problems (chains and trees; n modules, k transitions).
 
-    .venv/bin/python bench/make_walk_problems.py [--only NAME,...]
+    .venv/bin/python bench/make_walk_problems.py [--only NAME,...] [--seeds N] [--cells 8x3,20x8]
 
 Without ``--only`` it writes the problems not yet in the index; ``--only`` remakes those.
+``--seeds`` problems per shape and cell (3), ``--cells`` only those cells (n x k).
 
 Each problem starts from a chain of n modules on one dock (every module on C of the one
 before, the shape of ``tests/planner_problems.chain``) or from a tree (that chain after
@@ -60,12 +61,21 @@ class Walk:
 
 
 #: The benchmark cells: chains and trees of 6-12 modules with 2-5 transitions, and
-#: 20 modules with 8; one seed per shape and cell.
-WALKS = tuple(
-    Walk(shape, n, k, seed)
-    for (n, k) in ((6, 2), (6, 3), (8, 3), (8, 5), (10, 4), (12, 3), (12, 5), (20, 8))
-    for shape, seed in (("chain", 1), ("tree", 2))
-)
+#: 20 modules with 8.
+CELLS = ((6, 2), (6, 3), (8, 3), (8, 5), (10, 4), (12, 3), (12, 5), (20, 8))
+
+
+def walks(seeds: int = 3) -> tuple[Walk, ...]:
+    """``seeds`` problems per shape and cell: chains on seeds 1, 3, 5.., trees on 2, 4, 6.."""
+    return tuple(
+        Walk(shape, n, k, first + 2 * j)
+        for (n, k) in CELLS
+        for j in range(seeds)
+        for shape, first in (("chain", 1), ("tree", 2))
+    )
+
+
+WALKS = walks()
 
 
 def _move(spec: TransitionSpec) -> list[Any]:
@@ -135,18 +145,24 @@ def _make(spec: Walk, seed: int) -> dict[str, Any]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--only", default="", help="comma-separated problem names")
+    parser.add_argument("--seeds", type=int, default=3, help="problems per shape and cell")
+    parser.add_argument("--cells", default="", help="only these cells, e.g. 8x3,20x8")
     args = parser.parse_args()
     wanted = set(filter(None, args.only.split(",")))
+    cells = {tuple(int(v) for v in c.split("x")) for c in args.cells.split(",") if c}
+    chosen = [w for w in walks(args.seeds) if not cells or (w.modules, w.transitions) in cells]
     index_path = OUT / "walks.json"
     index = json.loads(index_path.read_text()) if index_path.exists() else []
     by_name = {e["name"]: e for e in index}
-    for spec in WALKS:
+    every = walks(max(args.seeds, 3))
+    for spec in chosen:
         if (wanted and spec.name not in wanted) or (not wanted and spec.name in by_name):
             continue  # without --only, problems already written are kept
         entry = make(spec)
         by_name[spec.name] = entry
         print(f"wrote {spec.name} in {entry['made_in_s']} s", flush=True)
-        ordered = [by_name[w.name] for w in WALKS if w.name in by_name]
+        ordered = [by_name[w.name] for w in every if w.name in by_name]
+        ordered += [e for n, e in by_name.items() if n not in {w.name for w in every}]
         OUT.mkdir(parents=True, exist_ok=True)
         index_path.write_text(json.dumps(ordered, indent=1) + "\n", encoding="utf-8")
 

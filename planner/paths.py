@@ -86,7 +86,8 @@ def plan_motion(
             so the same seed gives the same path. None: time alone.
 
     Returns:
-        (n, d) states, the first ``q_start`` and the last ``q_goal``.
+        (n, d) states, the first ``q_start`` and the last ``q_goal``: the straight
+        motion (n = 2) when every state on it is valid, else OMPL's path.
 
     Raises:
         PathPlanningError: an unknown planner, an invalid start or goal, or no exact
@@ -107,6 +108,14 @@ def plan_motion(
     if stats is None:
         stats = RunStats()
     checked = [0]
+    if valid_batch is not None:
+        direct = _straight(start, goal, resolution_rad, valid_batch, checked)
+        if direct is not None:
+            stats.extra["straight_motions"] = stats.extra.get("straight_motions", 0) + 1
+            stats.extra["ompl_states_checked"] = (
+                stats.extra.get("ompl_states_checked", 0) + checked[0]
+            )
+            return direct
     with stats.timing("ompl"):
         path = _solve(
             start,
@@ -133,6 +142,26 @@ def plan_motion(
         )
     path[0], path[-1] = start, goal
     return path
+
+
+def _straight(
+    start: FloatArray,
+    goal: FloatArray,
+    resolution_rad: float,
+    valid_batch: Callable[[FloatArray], npt.NDArray[np.bool_]],
+    checked: list[int],
+) -> FloatArray | None:
+    """The straight motion from ``start`` to ``goal`` when every state on it is valid.
+
+    The shortest motion in the pose parameters, and often free: tried before OMPL
+    samples anything (one batch of checks ``resolution_rad`` apart).
+    """
+    n = max(2, int(np.ceil(np.linalg.norm(goal - start) / resolution_rad)) + 1)
+    q = start + np.linspace(0.0, 1.0, n)[:, None] * (goal - start)
+    checked[0] += n
+    if not np.all(valid_batch(q)):
+        return None
+    return np.array([start, goal])
 
 
 def _solve(

@@ -111,13 +111,19 @@ def prepare_transition(
                     spec, state, after, None, state.poses[:0, :0], (), relock=True
                 )
             )
-    # a face touching again is exempt once (it is the connection about to be made)
-    extra = [*(c for c in state.touching if c is not touching), spec.connection]
+    # a face touching again is exempt once (it is the connection about to be made);
+    # a face of the new connection still touching another released face parts from it
+    # in this motion: exempt from it on the way (the start touches), not at the contact
+    made = {Port(spec.mover, spec.mover_connector), Port(spec.target, spec.target_connector)}
+    others = [c for c in state.touching if c is not touching]
+    parting = [c for c in others if made.intersection(c.ports)]
+    kept = [c for c in others if c not in parting]
+    extra = [*kept, spec.connection]
     modules = path_modules(model, mover, target, max_path_modules)
     try:
         contact = MotionSpace(model, state.poses, modules, extra)
     except StructureError:
-        return None  # a face of the new connection is still held by a released one
+        return None  # the new connection's faces cannot all be mated at once
     if contact.dim == 0 or not passes_condition_2(ctx, state, contact, spec):
         return None
     q_axis = axis_start(ctx, state, contact, ends)
@@ -137,7 +143,13 @@ def prepare_transition(
     centres0, _ = model.frames(state.poses)
     now = float(np.linalg.norm(centres0[mover] - centres0[target]))
     keep = min(2 * model.L_mm + ctx.settings.approach_mm - 0.5, now - 0.1)
-    free = MotionSpace(model, state.poses, modules, extra, min_centre_mm={(mover, target): keep})
+    on_the_way = [*kept, *parting] if parting else extra
+    try:
+        free = MotionSpace(
+            model, state.poses, modules, on_the_way, min_centre_mm={(mover, target): keep}
+        )
+    except StructureError:  # pragma: no cover - the released faces were valid before
+        return None
     moving = tuple(topo.module_ids[m] for m in contact.moving)
     return PreparedTransition(spec, state, after, free, approach, moving)
 

@@ -8,7 +8,9 @@ releasing: the connection exists between the two named ports, is locked, and has
 claimed deflection. After both, every module must still hang from a dock.
 
 A released connection keeps its faces together until a later motion parts them; the
-simulator then removes it (:meth:`ConnectionEvents.part_released`).
+simulator removes it at the end of that motion (:meth:`ConnectionEvents.part_released`),
+before the motion's own connection is made, so a face a motion took away from a
+released partner may mate another face at its end.
 """
 
 from __future__ import annotations

@@ -240,6 +240,8 @@ class _Simulator:
         motion, samples = self._motion(index, step, t_start, events.pending)
         findings.append(None if motion is None else (0, motion))
         t_end = step.waypoints[-1].t_s
+        # faces that this motion parted are free again before its connection is made
+        self.state = events.part_released(self.state, self.geometry)
         if step.kind == "transition":
             new_state, changes, trace = events.apply(self.state, t_end, self.motion, self.geometry)
             findings += changes
