@@ -20,7 +20,8 @@ The search knows nothing of robots. A problem is four callables:
   the failed edge's priority, so a near-miss is tried again before the search
   wanders off.
 
-Priorities: A* pops the smallest ``g + h``, then the smallest ``h``, then the
+Priorities: A* pops the smallest ``g + weight * h``, then an edge that lowers ``h``
+before one that does not (progress before detours), then the smallest ``h``, then the
 smallest hint; breadth-first pops the fewest actions, then the hint. The last
 tie-breaker is a number drawn from ``numpy.random.default_rng(seed)`` and then an
 insertion counter, so the same seed gives the same pops and the same result.
@@ -181,18 +182,22 @@ def search(
             closed.discard(keys[i])
             stack.extend(children.get(i, []))
 
-    def priority(g: float, depth: int, cand: Candidate[A]) -> tuple[float, ...]:
+    def priority(g: float, depth: int, cand: Candidate[A], parent_h: float) -> tuple[float, ...]:
         goal_first = 0.0 if cand.goal_hint else 1.0
         if strategy == "bfs":
             return (float(depth), goal_first, cand.hint, float(rng.random()))
         f = g + weight * cand.heuristic
-        return (f, cand.heuristic, goal_first, cand.hint, float(rng.random()))
+        # among equal f, an edge that brings the estimate down (in any branch) before a
+        # detour that keeps it: with weight > 1 a deep detour and a shallow step of
+        # progress often tie, and detours are many
+        detour = 0.0 if cand.heuristic < parent_h else 1.0
+        return (f, detour, cand.heuristic, goal_first, cand.hint, float(rng.random()))
 
-    def push_children(index: int, g: float, depth: int) -> None:
+    def push_children(index: int, g: float, depth: int, parent_h: float = math.inf) -> None:
         for cand in expand(nodes[index]):
             g_child = g + cand.cost
             entry = _Entry(
-                priority(g_child, depth + 1, cand),
+                priority(g_child, depth + 1, cand, parent_h),
                 next(counter),
                 index,
                 cand.action,
@@ -262,7 +267,7 @@ def search(
                     )
                 continue
             closed.add(child_key)
-            push_children(index, entry.g, entry.depth)
+            push_children(index, entry.g, entry.depth, entry.h)
             stats.nodes_expanded += 1
             _report(progress, stats, queue, budget)
         raise exhausted("every reachable node was expanded and none is a goal")
