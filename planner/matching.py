@@ -8,6 +8,12 @@ from their match's are a lower bound of the transitions left to reach the goal *
 matched* (admissible, and consistent: a transition changes the count by at most one),
 and each of them has one move that puts it in place: its *goal move*.
 
+A sharper bound counts two for a module out of place that hangs on its goal parent
+already (at another connector or deflection): a transition never mates a module to
+the parent it releases (M_R differs from M_P), so that module must move away and come
+back. Still admissible and consistent: one transition changes one module's count, by
+at most one (2 to 1, 1 to 0, or up).
+
 The matching: the identity when the start and the goal name the same modules (the
 goal was written from the start, or ``match="exact"``); otherwise the modules at the
 same place (the same path of attachments from a dock) are matched top-down, and the
@@ -99,22 +105,33 @@ class MatchedMeasure:
             parent, pc, ic, q = goal_att[g]
             self.want[m] = (back.get(parent, parent), pc, ic, q)
 
-    def out_of_place(self, topology: Topology) -> frozenset[str]:
-        """The modules whose attachment is not their match's."""
-        have = attachments(topology)
-        return frozenset(m for m, a in self.want.items() if have.get(m) != a)
+    def _moves_left(self, module: str, attachment: Attachment | None) -> int:
+        """0 in place, 2 on its goal parent but otherwise wrong, else 1 (module docstring)."""
+        want = self.want[module]
+        if attachment == want:
+            return 0
+        return 2 if attachment is not None and attachment[0] == want[0] else 1
 
-    def child_h(self, wrong: frozenset[str], spec: TransitionSpec) -> int:
-        """The count after ``spec`` from the parent's modules out of place."""
+    def out_of_place(self, topology: Topology) -> dict[str, int]:
+        """The modules whose attachment is not their match's, each with its moves left."""
+        have = attachments(topology)
+        out = {m: self._moves_left(m, have.get(m)) for m in self.want}
+        return {m: n for m, n in out.items() if n}
+
+    def h(self, topology: Topology) -> int:
+        """The lower bound of the transitions left (the module docstring)."""
+        return sum(self.out_of_place(topology).values())
+
+    def child_h(self, wrong: dict[str, int], spec: TransitionSpec) -> int:
+        """The bound after ``spec`` from the parent's modules out of place."""
         placed = (
             spec.target,
             spec.target_connector,
             spec.mover_connector,
             spec.deflection_quarters,
         )
-        now_right = self.want[spec.mover] == placed
-        was_wrong = spec.mover in wrong
-        return len(wrong) - int(was_wrong and now_right) + int(not was_wrong and not now_right)
+        total = sum(wrong.values())
+        return total - wrong.get(spec.mover, 0) + self._moves_left(spec.mover, placed)
 
     def is_goal_move(self, spec: TransitionSpec) -> bool:
         """Whether ``spec`` puts its mover where the matching wants it."""

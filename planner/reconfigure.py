@@ -104,7 +104,7 @@ def _expand(
         counts = measure.counts(state.topology)
         centres, conn_T = model.frames(state.poses)
         topo = state.topology
-        wrong = matched.out_of_place(topo) if matched is not None else frozenset()
+        wrong = matched.out_of_place(topo) if matched is not None else {}
         for spec in transition_candidates(model):
             h, missing = measure.child_measures(counts, spec)
             hint = 0.0
@@ -126,7 +126,7 @@ def _repair_distance(
     matched: MatchedMeasure,
     topology: Topology,
     centres: np.ndarray,
-    wrong: frozenset[str],
+    wrong: dict[str, int],
     spec: TransitionSpec,
 ) -> float:
     """For a module out of place moved elsewhere than its goal place: how far (mm) its
