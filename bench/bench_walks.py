@@ -4,8 +4,9 @@
         [--time-limit 60] [--time-limit-large 120] [--only NAME,...] [--json FILE]
         [--plot FILE.png]
 
-Every variant plans every problem (seed 0) in a process of its own, one problem after
-another; the first plan of each process (the paper's transition, compiled kernels
+Every variant plans in a process of its own (seed 0); the problems go one after
+another, each to every variant in turn, so that the variants see the same load on a
+shared machine. The first plan of each process (the paper's transition, compiled kernels
 loading) is not counted. Every plan is replayed by the simulator (``kinematics.replay``,
 the goal topology). ``today`` is the planner of another revision (``--today-rev``,
 default ``main``), unpacked from git into a temporary folder and run with its defaults;
@@ -42,8 +43,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
-def _worker(root: Path, entries: list[dict[str, Any]], overrides: dict[str, Any]) -> None:
-    """Plan each problem with the planner under ``root``; one JSON line per problem."""
+def _worker(root: Path, overrides: dict[str, Any]) -> None:
+    """Plan each problem read from stdin (one JSON line each) with the planner under
+    ``root``; one JSON line per problem on stdout."""
     os.environ["NUMBA_NUM_THREADS"] = "1"
     sys.path.insert(0, str(root))
     from kinematics.replay import replay
@@ -62,7 +64,8 @@ def _worker(root: Path, entries: list[dict[str, Any]], overrides: dict[str, Any]
     except PlanningError as exc:
         print(f"warm-up plan failed: {exc}", file=sys.stderr)
     print(json.dumps({"warm_up_s": time.perf_counter() - t0}), flush=True)
-    for entry in entries:
+    for line in sys.stdin:
+        entry = json.loads(line)
         start, goal = load(entry["start"], ROOT), load(entry["goal"], ROOT)
         options = PlanOptions(seed=0, time_limit_s=entry["time_limit_s"], **overrides)
         t0 = time.perf_counter()
@@ -94,28 +97,42 @@ def _today(rev: str, into: Path) -> Path:
     return into
 
 
-def _run_variant(
-    name: str, root: Path, entries: list[dict[str, Any]], overrides: dict[str, Any]
-) -> dict[str, dict[str, Any]]:
-    payload = json.dumps({"root": str(root), "entries": entries, "overrides": overrides})
-    proc = subprocess.run(
-        [sys.executable, __file__, "--worker"],
-        input=payload,
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    results: dict[str, dict[str, Any]] = {}
-    for line in proc.stdout.splitlines():
-        if line.startswith("{"):
-            row = json.loads(line)
-            if "name" in row:
-                results[row["name"]] = row
-            else:
-                print(f"{name}: first plan of the process {row['warm_up_s']:.2f} s", flush=True)
-    if proc.returncode != 0:
-        print(f"{name}: worker exited {proc.returncode}: {proc.stderr[-600:]}", flush=True)
-    return results
+class _Variant:
+    """A worker process planning with one variant, fed one problem at a time."""
+
+    def __init__(self, name: str, root: Path, overrides: dict[str, Any]) -> None:
+        self.name = name
+        self.proc = subprocess.Popen(
+            [sys.executable, __file__, "--worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(json.dumps({"root": str(root), "overrides": overrides}) + "\n")
+        self.proc.stdin.flush()
+
+    def _line(self) -> dict[str, Any] | None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            if line.startswith("{"):
+                row: dict[str, Any] = json.loads(line)
+                if "warm_up_s" in row:
+                    print(f"{self.name}: first plan of the process {row['warm_up_s']:.2f} s")
+                    continue
+                return row
+        return None
+
+    def plan(self, entry: dict[str, Any]) -> dict[str, Any] | None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(json.dumps(entry) + "\n")
+        self.proc.stdin.flush()
+        return self._line()
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.close()
+        self.proc.wait()
 
 
 def _cell(row: dict[str, Any] | None, walk: int) -> str:
@@ -143,8 +160,8 @@ def main() -> None:
     parser.add_argument("--plot", default="", help="write the figure to this PNG")
     args = parser.parse_args()
     if args.worker:
-        job = json.loads(sys.stdin.read())
-        _worker(Path(job["root"]), job["entries"], job["overrides"])
+        job = json.loads(sys.stdin.readline())
+        _worker(Path(job["root"]), job["overrides"])
         return
     index = json.loads((ROOT / "bench/walks/walks.json").read_text())
     wanted = set(filter(None, args.only.split(",")))
@@ -157,15 +174,26 @@ def main() -> None:
         print(f"load average before: {f.read().split()[:3]}", flush=True)
     runs: dict[str, dict[str, dict[str, Any]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
+        workers = []
         for name in filter(None, args.variants.split(",")):
             root = ROOT
             if name == "today":
                 root = (
                     Path(args.today_root) if args.today_root else _today(args.today_rev, Path(tmp))
                 )
-            t0 = time.perf_counter()
-            runs[name] = _run_variant(name, root, entries, VARIANTS[name])
-            print(f"{name}: {time.perf_counter() - t0:.0f} s in all", flush=True)
+            workers.append(_Variant(name, root, VARIANTS[name]))
+            runs[name] = {}
+        # problem by problem, every variant in turn: the variants see the same load
+        for e in entries:
+            for w in workers:
+                row = w.plan(e)
+                if row is None:
+                    print(f"{w.name}: the worker stopped at {e['name']}", flush=True)
+                    continue
+                runs[w.name][e["name"]] = row
+                print(f"{e['name']} {w.name}: {_cell(row, len(e['walk_moves']))}", flush=True)
+        for w in workers:
+            w.close()
     with open("/proc/loadavg") as f:
         print(f"load average after: {f.read().split()[:3]}", flush=True)
     names = list(runs)
