@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -158,10 +159,16 @@ def main() -> None:
     parser.add_argument("--only", default="", help="comma-separated problem names")
     parser.add_argument("--json", default="", help="write every run to this file")
     parser.add_argument("--plot", default="", help="write the figure to this PNG")
+    parser.add_argument("--from-json", default="", help="print the tables of a saved run")
     args = parser.parse_args()
     if args.worker:
         job = json.loads(sys.stdin.readline())
         _worker(Path(job["root"]), job["overrides"])
+        return
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        args.json = ""
+        _report(saved["entries"], saved["runs"], args)
         return
     index = json.loads((ROOT / "bench/walks/walks.json").read_text())
     wanted = set(filter(None, args.only.split(",")))
@@ -192,10 +199,21 @@ def main() -> None:
                     continue
                 runs[w.name][e["name"]] = row
                 print(f"{e['name']} {w.name}: {_cell(row, len(e['walk_moves']))}", flush=True)
+            if args.json:  # kept up to date, so that a stopped run keeps what it measured
+                Path(args.json).write_text(json.dumps({"entries": entries, "runs": runs}, indent=1))
         for w in workers:
             w.close()
     with open("/proc/loadavg") as f:
         print(f"load average after: {f.read().split()[:3]}", flush=True)
+    _report(entries, runs, args)
+
+
+def _report(
+    entries: list[dict[str, Any]],
+    runs: dict[str, dict[str, dict[str, Any]]],
+    args: argparse.Namespace,
+) -> None:
+    """The tables (per problem, per cell), the JSON and the figure."""
     names = list(runs)
     print("| problem | n | k | " + " | ".join(names) + " |")
     print("|---|---|---|" + "---|" * len(names))
@@ -203,6 +221,18 @@ def main() -> None:
         k = len(e["walk_moves"])
         cells = [_cell(runs[v].get(e["name"]), k) for v in names]
         print(f"| {e['name']} | {e['modules']} | {k} | " + " | ".join(cells) + " |")
+    print()
+    print("| n | k | " + " | ".join(names) + " |")
+    print("|---|---|" + "---|" * len(names))
+    for n, k in sorted({(e["modules"], len(e["walk_moves"])) for e in entries}):
+        here = [e for e in entries if (e["modules"], len(e["walk_moves"])) == (n, k)]
+        cells = []
+        for v in names:
+            rows = [runs[v][e["name"]] for e in here if e["name"] in runs[v]]
+            good = [r for r in rows if r["solved"] and r.get("replay_ok", False)]
+            median = statistics.median(r["time_s"] for r in rows) if rows else float("nan")
+            cells.append(f"{len(good)}/{len(rows)}, {median:.1f}")
+        print(f"| {n} | {k} | " + " | ".join(cells) + " |")
     if args.json:
         Path(args.json).write_text(json.dumps({"entries": entries, "runs": runs}, indent=1))
     if args.plot:
