@@ -51,7 +51,7 @@ class PlanSettings:
 
     ompl_planner: str = "RRTConnect"
     motion_checks: int = 80_000
-    motion_time_s: float = 20.0
+    motion_time_s: float = 45.0
     resolution_rad: float = math.radians(1.0)
     ik: IkOptions = field(default_factory=IkOptions)
     motion: MotionModel = DEFAULT_MOTION

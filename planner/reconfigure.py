@@ -230,14 +230,18 @@ def plan(
         matched = MatchedMeasure(start_topology, goal_topology, exact=options.match == "exact")
     first = _Node(PlanState(start.with_topology(start_topology), touching))
 
-    def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
-        prepared = prepare_transition(
-            ctx,
-            node.state,
-            spec,
-            max_path_modules=options.max_path_modules,
-            attempt=spec.attempt,
+    def prepare(state: PlanState, spec: TransitionSpec) -> PreparedTransition | None:
+        return prepare_transition(
+            ctx, state, spec, max_path_modules=options.max_path_modules, attempt=spec.attempt
         )
+
+    def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
+        prepared = prepare(node.state, spec)
+        if prepared is None and spec.attempt == 0 and matched and matched.is_goal_move(spec):
+            # a goal move is worth a second inverse kinematics from another start (it is
+            # a local solve: the first start, the current state, can sit in a bad basin)
+            # before the search turns to detours, of which there are many
+            prepared = prepare(node.state, replace(spec, attempt=1))
         return None if prepared is None else _Node(prepared.after, prepared)
 
     def confirm(parent: _Node, node: _Node) -> _Node | None:
