@@ -202,7 +202,9 @@ def plan(
         start, goal: configurations (topology and joint states).
         options: see :class:`PlanOptions`.
         should_stop: polled between expansions and inside IK and OMPL; True cancels.
-        progress: called after every expansion with counters (a dict).
+        progress: called after every expansion with counters (a dict: nodes_expanded,
+            nodes_generated, nodes_rejected, open, time_s, best_h), and before each
+            motion is planned with the counters and ``"motion"``, the transition.
 
     Returns:
         The plan; its ``stats`` hold time_s, nodes_expanded, nodes_generated,
@@ -246,6 +248,16 @@ def plan(
 
     def confirm(parent: _Node, node: _Node) -> _Node | None:
         assert node.prepared is not None
+        if progress is not None:  # the motion about to be planned, for a display
+            progress(
+                {
+                    "nodes_expanded": stats.nodes_expanded,
+                    "nodes_generated": stats.nodes_generated,
+                    "nodes_rejected": stats.nodes_rejected,
+                    "time_s": budget.elapsed_s(),
+                    "motion": str(node.prepared.spec),
+                }
+            )
         draft = finish_transition(ctx, node.prepared)
         return None if draft is None else _Node(node.state, node.prepared, draft)
 

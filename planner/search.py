@@ -221,7 +221,7 @@ def search(
         closed.add(keys[0])
         push_children(0, 0.0, 0)
         stats.nodes_expanded += 1
-        _report(progress, stats, queue, budget)
+        _report(progress, stats, queue, budget, best_h[0])
         while queue:
             if budget is not None:
                 budget.check()
@@ -269,7 +269,7 @@ def search(
             closed.add(child_key)
             push_children(index, entry.g, entry.depth, entry.h)
             stats.nodes_expanded += 1
-            _report(progress, stats, queue, budget)
+            _report(progress, stats, queue, budget, best_h[0])
         raise exhausted("every reachable node was expanded and none is a goal")
 
     try:
@@ -283,6 +283,7 @@ def _report(
     stats: RunStats,
     queue: list[_Entry],
     budget: Budget | None,
+    best_h: float,
 ) -> None:
     if progress is None:
         return
@@ -293,6 +294,8 @@ def _report(
             "nodes_rejected": stats.nodes_rejected,
             "open": len(queue),
             "time_s": budget.elapsed_s() if budget is not None else 0.0,
+            # the smallest estimate of the transitions left among the nodes realised
+            "best_h": None if math.isinf(best_h) else best_h,
         }
     )
 

@@ -131,6 +131,12 @@ def test_progress_is_reported() -> None:
     seen: list[dict] = []
     plan(paper_start(), paper_goal(), PlanOptions(seed=3), progress=seen.append)
     assert seen and seen[0]["nodes_expanded"] == 1
+    # the motion about to be planned is named (the paper's one transition); every
+    # expansion's report has the best estimate reached (None before any node is)
+    motions = [r["motion"] for r in seen if "motion" in r]
+    assert len(motions) == 1 and motions[0].startswith("M_C.")
+    assert all("nodes_generated" in r for r in seen)
+    assert all("best_h" in r for r in seen if "motion" not in r)
 
 
 @pytest.mark.parametrize(
