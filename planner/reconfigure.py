@@ -104,7 +104,7 @@ def _expand(
         counts = measure.counts(state.topology)
         centres, conn_T = model.frames(state.poses)
         topo = state.topology
-        wrong = matched.out_of_place(topo) if matched is not None else frozenset()
+        wrong = matched.out_of_place(topo) if matched is not None else {}
         for spec in transition_candidates(model):
             h, missing = measure.child_measures(counts, spec)
             hint = 0.0
@@ -126,7 +126,7 @@ def _repair_distance(
     matched: MatchedMeasure,
     topology: Topology,
     centres: np.ndarray,
-    wrong: frozenset[str],
+    wrong: dict[str, int],
     spec: TransitionSpec,
 ) -> float:
     """For a module out of place moved elsewhere than its goal place: how far (mm) its
@@ -202,7 +202,9 @@ def plan(
         start, goal: configurations (topology and joint states).
         options: see :class:`PlanOptions`.
         should_stop: polled between expansions and inside IK and OMPL; True cancels.
-        progress: called after every expansion with counters (a dict).
+        progress: called after every expansion with counters (a dict: nodes_expanded,
+            nodes_generated, nodes_rejected, open, time_s, best_h), and before each
+            motion is planned with the counters and ``"motion"``, the transition.
 
     Returns:
         The plan; its ``stats`` hold time_s, nodes_expanded, nodes_generated,
@@ -230,18 +232,32 @@ def plan(
         matched = MatchedMeasure(start_topology, goal_topology, exact=options.match == "exact")
     first = _Node(PlanState(start.with_topology(start_topology), touching))
 
-    def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
-        prepared = prepare_transition(
-            ctx,
-            node.state,
-            spec,
-            max_path_modules=options.max_path_modules,
-            attempt=spec.attempt,
+    def prepare(state: PlanState, spec: TransitionSpec) -> PreparedTransition | None:
+        return prepare_transition(
+            ctx, state, spec, max_path_modules=options.max_path_modules, attempt=spec.attempt
         )
+
+    def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
+        prepared = prepare(node.state, spec)
+        if prepared is None and spec.attempt == 0 and matched and matched.is_goal_move(spec):
+            # a goal move is worth a second inverse kinematics from another start (it is
+            # a local solve: the first start, the current state, can sit in a bad basin)
+            # before the search turns to detours, of which there are many
+            prepared = prepare(node.state, replace(spec, attempt=1))
         return None if prepared is None else _Node(prepared.after, prepared)
 
     def confirm(parent: _Node, node: _Node) -> _Node | None:
         assert node.prepared is not None
+        if progress is not None:  # the motion about to be planned, for a display
+            progress(
+                {
+                    "nodes_expanded": stats.nodes_expanded,
+                    "nodes_generated": stats.nodes_generated,
+                    "nodes_rejected": stats.nodes_rejected,
+                    "time_s": budget.elapsed_s(),
+                    "motion": str(node.prepared.spec),
+                }
+            )
         draft = finish_transition(ctx, node.prepared)
         return None if draft is None else _Node(node.state, node.prepared, draft)
 
