@@ -129,3 +129,25 @@ def test_200_back_to_back_frames_cause_no_watchdog_reset(
     assert isinstance(link.request(Ping()), Ack)
     state = _state(link)
     assert state.uptime_ms > 1500  # no reset since the session started
+
+
+def test_the_control_passes_keep_100_hz_while_frames_arrive_back_to_back(link: Link) -> None:
+    """The 100 Hz tracker is on a fixed grid of the module's clock: a pass that starts a
+    tick late because a READ_STATE (six sensor reads) was being answered does not push
+    the next one back, so the count over a window is the window's length over 10 ms
+    (one pass less at most: STATE's clock is whole ms). Drifting by those late starts,
+    the count fell 4 % short here (288 passes in 3003 ms)."""
+    first = _state(link)
+    target = tuple((s.raw + 5) % 4096 for s in first.sensors)
+    t_next, k, last, passes = first.uptime_ms + 20, 0, first, 0
+    while last.uptime_ms < first.uptime_ms + 3000:  # frames back to back, six SLGs tracked
+        if t_next < last.uptime_ms + 1000:
+            k += 1
+            assert isinstance(link.request(Segment(k, t_next, t_next + 200, 0x3F, target)), Ack)
+            t_next += 200
+        reply = _state(link)
+        passes += (reply.loops - last.loops) & 0xFFFF
+        last = reply
+    assert last.queued > 0 and last.faults == Fault.NONE
+    window_ms = last.uptime_ms - first.uptime_ms
+    assert passes >= window_ms // 10 - 1, (passes, window_ms)

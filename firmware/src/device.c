@@ -238,7 +238,12 @@ void device_frame(const frame_t *f, uint32_t now_ms)
 void device_tick(uint32_t now_ms)
 {
     if (now_ms - D.last_control_ms >= CONTROL_PERIOD_MS) {
-        D.last_control_ms = now_ms;
+        /* On a fixed grid of CONTROL_PERIOD_MS: a pass that starts a tick late (the
+         * loop was busy with a frame) does not push the next one back. More than a
+         * period behind, the missed passes are not made up in a burst. */
+        D.last_control_ms += CONTROL_PERIOD_MS;
+        if (now_ms - D.last_control_ms >= CONTROL_PERIOD_MS)
+            D.last_control_ms = now_ms;
         D.faults |= tracker_control(now_ms);
     }
     /* Strictly more than DEADMAN_MS whole ticks: the frame came somewhere inside its
