@@ -85,7 +85,7 @@ def _document(state: PlanState, name: str) -> str:
 def _checked(text: str, what: str) -> str:
     problems = configuration_problems(parse_configuration(text.encode()))
     if problems:
-        raise SystemExit(f"{what} fails validation: {problems[:3]}")
+        raise SystemExit(f"{what} fails validation: {[str(p) for p in problems[:3]]}")
     return text
 
 

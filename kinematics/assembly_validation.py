@@ -24,7 +24,7 @@ from topology.configuration import Configuration
 from topology.convert import configuration_from_document, missing_joint_state_problems
 from topology.document import ConfigurationDocument
 from topology.errors import GeometryError
-from topology.problems import Problem, problem_lines
+from topology.problems import Problem
 from topology.structure import structure_problems
 
 __all__ = [
@@ -89,7 +89,7 @@ def geometry_problems(
     problems = _joint_problems(configuration, fk, limits, slg_residual_tol_rad)
     problems += _loop_problems(configuration, fk, tolerances)
     for contact in find_collisions(fk, body=body):
-        where = f"$.modules[{configuration.topology.index_of(contact.module_a)}]"
+        where = ("modules", configuration.topology.index_of(contact.module_a))
         code = "below_base_plane" if contact.module_b is None else "overlap"
         problems.append(Problem(where, str(contact), code))
     return problems
@@ -102,7 +102,7 @@ def _joint_problems(
     failed = check_poses(fk.poses_rad, limits)
     lo, hi = limits.delta_min_rad - limits.tol_rad, limits.delta_max_rad + limits.tol_rad
     for i, module in enumerate(cfg.module_ids):
-        where = f"$.modules[{i}].slg_deg"
+        where = ("modules", i, "slg_deg")
         if fk.pose_residual_rad[i] > residual_tol:
             problems.append(
                 Problem(
@@ -151,7 +151,7 @@ def _loop_problems(
         c = fk.closure
         problems.append(
             Problem(
-                f"$.connections[{k}]",
+                ("connections", k),
                 f"loop {conn.a} - {conn.b} does not close: faces "
                 f"{float(c.position_error_mm[k]):.2f} mm apart, axes "
                 f"{math.degrees(float(c.axis_error_rad[k])):.2f} deg apart, twist "
@@ -188,7 +188,7 @@ def check_geometry(
         n = len(problems)
         raise GeometryError(
             f"configuration has {n} geometric problem{'s' if n > 1 else ''}",
-            problem_lines(problems),
+            problems,
         )
 
 

@@ -61,10 +61,13 @@ def _without_released(topology: Topology) -> tuple[Topology, frozenset[Connectio
 
 def _check_problem(start: Configuration, goal: Configuration, options: PlanOptions) -> None:
     """Raise when the problem is malformed or has no plan for structural reasons."""
-    problems = [f"start: {p}" for p in configuration_problems(start)]
-    problems += [f"goal: {p}" for p in configuration_problems(goal)]
-    if problems:
-        raise InvalidProblem("the start or the goal is not a valid configuration", problems)
+    found = [("start", configuration_problems(start)), ("goal", configuration_problems(goal))]
+    if any(problems for _, problems in found):
+        raise InvalidProblem(
+            "the start or the goal is not a valid configuration",
+            [f"{side}: {p}" for side, problems in found for p in problems],
+            records=[p.under(side) for side, problems in found for p in problems],
+        )
     n_start, n_goal = len(start.module_ids), len(goal.module_ids)
     if n_start != n_goal:
         raise InvalidProblem(

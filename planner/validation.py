@@ -12,18 +12,23 @@ from __future__ import annotations
 from kinematics.assembly_validation import geometry_problems
 from kinematics.constraints import DEFAULT_LIMITS, ConstraintLimits
 from topology.configuration import Configuration
+from topology.problems import Problem
 
 __all__ = ["configuration_problems"]
 
 
 def configuration_problems(
     configuration: Configuration, *, limits: ConstraintLimits = DEFAULT_LIMITS
-) -> list[str]:
-    """Every problem of ``configuration`` as ``"<JSON path>: <sentence>"``."""
+) -> list[Problem]:
+    """Every problem of ``configuration``, located in its configuration document."""
     topo = configuration.topology
     if topo.unlinked_modules:
         return [
-            f"module {m!r} is not linked to any dock by locked connections"
+            Problem(
+                ("modules", topo.index_of(m)),
+                f"module {m!r} is not linked to any dock by locked connections",
+                "unlinked_module",
+            )
             for m in topo.unlinked_modules
         ]
-    return [str(p) for p in geometry_problems(configuration, limits=limits)]
+    return geometry_problems(configuration, limits=limits)

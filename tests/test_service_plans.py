@@ -53,8 +53,11 @@ def test_invalid_configuration_is_422_with_every_place(client: TestClient) -> No
     doc["connections"][3]["deflection_deg"] = 30
     doc["connections"][2]["b"]["module"] = "ghost"
     body = _problem(client.post("/configurations", json=doc), 422, "validation_error")
-    pointers = {e["pointer"] for e in body["errors"]}  # type: ignore[attr-defined]
-    assert {"#/connections/3/deflection_deg", "#/connections/2/b"} <= pointers
+    found = {(e["pointer"], e["code"]) for e in body["errors"]}  # type: ignore[attr-defined]
+    assert {
+        ("#/connections/3/deflection_deg", "bad_deflection"),
+        ("#/connections/2/b", "unknown_module"),
+    } <= found
 
 
 def test_validate_reports_without_storing(client: TestClient) -> None:
@@ -98,8 +101,8 @@ def test_plan_names_the_bad_start_or_goal(client: TestClient) -> None:
     goal["connections"][0]["deflection_deg"] = 45
     r = client.post("/plans", json={"start": "cfg_missing", "goal": goal})
     body = _problem(r, 422, "validation_error")
-    pointers = {e["pointer"] for e in body["errors"]}  # type: ignore[attr-defined]
-    assert pointers == {"#/start", "#/goal/connections/0/deflection_deg"}
+    found = {(e["pointer"], e.get("code")) for e in body["errors"]}  # type: ignore[attr-defined]
+    assert found == {("#/start", None), ("#/goal/connections/0/deflection_deg", "bad_deflection")}
 
 
 def test_plan_lifecycle(client: TestClient) -> None:

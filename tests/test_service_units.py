@@ -7,10 +7,11 @@ from pathlib import Path
 import pytest
 
 from api.service import core
-from api.service.problems import item
+from api.service.problems import item, problem_item
 from api.service.settings import ServiceSettings, is_loopback, parse_module_list
 from tests.service_doubles import golden_plan, paper_start
 from topology.errors import InputError
+from topology.problems import Problem
 
 
 @pytest.mark.parametrize("host", ["127.0.0.1", "127.3.2.1", "::1", "[::1]", "localhost"])
@@ -55,9 +56,15 @@ def test_problem_item_locations() -> None:
     assert item([], "whole").pointer == "#" and item([], "whole").path == "$"
 
 
-def test_json_paths_parse_back() -> None:
-    for loc in (["connections", 3, "b"], [], ["modules", 0, "slg_deg", 5]):
-        assert core.parse_json_path(item(loc, "").path) == loc
+def test_a_core_problem_becomes_an_item_at_its_place() -> None:
+    record = Problem(("connections", 3, "b"), "unknown module 'ghost'", "unknown_module")
+    it = problem_item(record, ("goal",))
+    assert (it.pointer, it.path, it.code) == (
+        "#/goal/connections/3/b",
+        "$.goal.connections[3].b",
+        "unknown_module",
+    )
+    assert it.detail == "unknown module 'ghost'"
 
 
 def test_configuration_check_lists_every_problem_with_its_place() -> None:

@@ -18,7 +18,7 @@ from topology.document import (
 )
 from topology.errors import ConfigurationError
 from topology.parts import Connection, Dock, Port
-from topology.problems import Problem, problem_lines
+from topology.problems import Problem
 from topology.structure import check_structure
 from topology.units import deg_to_rad, rad_to_deg
 
@@ -80,7 +80,7 @@ def missing_joint_state_problems(document: ConfigurationDocument) -> list[Proble
     """A ``missing_joint_state`` problem for every module without ``slg_deg``."""
     return [
         Problem(
-            f"$.modules[{i}].slg_deg",
+            ("modules", i, "slg_deg"),
             f"module {document.modules[i].id!r} has no joint state (a topology-only "
             "module: `modur config realize` finds one)",
             "missing_joint_state",
@@ -106,7 +106,7 @@ def configuration_from_document(document: ConfigurationDocument) -> Configuratio
     if missing:
         raise ConfigurationError(
             f"the configuration is topology-only: {len(missing)} module(s) have no joint state",
-            problem_lines(missing),
+            missing,
         )
     slg_deg = np.array([m.slg_deg for m in document.modules], dtype=np.float64)
     return Configuration(

@@ -46,6 +46,7 @@ from pydantic import (
 )
 
 from topology.errors import ConfigurationFormatError
+from topology.problems import Location, Problem
 
 __all__ = [
     "CONNECTOR_NAMES",
@@ -200,16 +201,20 @@ class ConfigurationDocument(_Spec):
         return [i for i, m in enumerate(self.modules) if m.slg_deg is None]
 
 
-def _format_location(loc: tuple[int | str, ...]) -> str:
+def _format_location(loc: tuple[int | str, ...]) -> Location:
     # pydantic puts the union tag ("module"/"dock") after a connection's end; a user's
-    # file has no such level, so it is left out of the JSON path.
-    path = "$"
-    for i, part in enumerate(loc):
-        if isinstance(part, int):
-            path += f"[{part}]"
-        elif not (part in ("module", "dock") and i > 0 and loc[i - 1] in ("a", "b")):
-            path += f".{part}"
-    return path
+    # file has no such level, so it is left out of the place.
+    return tuple(
+        part
+        for i, part in enumerate(loc)
+        if isinstance(part, int)
+        or not (part in ("module", "dock") and i > 0 and loc[i - 1] in ("a", "b"))
+    )
+
+
+def _format_error(message: str, location: Location = ()) -> ConfigurationFormatError:
+    problem = Problem(location, message, ConfigurationFormatError.code)
+    return ConfigurationFormatError(str(problem), [problem])
 
 
 def document_from_data(data: object) -> ConfigurationDocument:
@@ -217,24 +222,30 @@ def document_from_data(data: object) -> ConfigurationDocument:
 
     Raises:
         ConfigurationFormatError: not an object, an unsupported format or version, or
-            fields of the wrong shape; the message lists every problem with its JSON path.
+            fields of the wrong shape; the message lists every problem with its JSON
+            path, ``records`` the same as :class:`~topology.problems.Problem` records.
     """
     if not isinstance(data, dict):
-        raise ConfigurationFormatError("$: a configuration must be a JSON object")
+        raise _format_error("a configuration must be a JSON object")
     fmt, version = data.get("format"), data.get("version")
     if fmt is not None and fmt != FORMAT_NAME:
-        raise ConfigurationFormatError(f"$.format: expected {FORMAT_NAME!r}, got {fmt!r}")
+        raise _format_error(f"expected {FORMAT_NAME!r}, got {fmt!r}", ("format",))
     if version is not None and (isinstance(version, bool) or version != FORMAT_VERSION):
-        raise ConfigurationFormatError(
-            f"$.version: unsupported configuration version {version!r} "
-            f"(this program reads version {FORMAT_VERSION})"
+        raise _format_error(
+            f"unsupported configuration version {version!r} "
+            f"(this program reads version {FORMAT_VERSION})",
+            ("version",),
         )
     try:
         return ConfigurationDocument.model_validate(data)
     except ValidationError as exc:
-        lines = [f"{_format_location(e['loc'])}: {e['msg']}" for e in exc.errors()]
+        problems = [
+            Problem(_format_location(e["loc"]), str(e["msg"]), ConfigurationFormatError.code)
+            for e in exc.errors()
+        ]
         raise ConfigurationFormatError(
-            "configuration does not match the format:\n  " + "\n  ".join(lines)
+            "configuration does not match the format:\n  " + "\n  ".join(str(p) for p in problems),
+            problems,
         ) from exc
 
 

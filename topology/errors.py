@@ -35,6 +35,11 @@ translated once, at the edge that meets them, with ``raise X from exc``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
+from topology.problems import Problem
+
 __all__ = [
     "BridgeError",
     "ConfigurationError",
@@ -78,18 +83,55 @@ class PoseInputError(InputError):
     code = "bad_pose"
 
 
-class ConfigurationFormatError(InputError):
+class _Findings:
+    """Every problem of an error: ``problems`` as lines (``"$.connections[3].b: ..."``),
+    ``records`` as structured ones (:class:`~topology.problems.Problem`: location, code,
+    message), which edges render without reading the lines back. Records given among
+    ``problems`` are also lines; ``records`` given apart leave the lines as written."""
+
+    args: tuple[Any, ...]
+
+    def _keep(
+        self, problems: Sequence[str | Problem] | None, records: Sequence[Problem] | None
+    ) -> None:
+        given = list(problems or [])
+        self.problems: list[str] = [str(p) for p in given]
+        self.records: list[Problem] = [p for p in given if isinstance(p, Problem)]
+        self.records += records or []
+
+    def __reduce__(self) -> tuple[Any, ...]:  # the problems survive a process boundary
+        return (type(self), (*self.args[:1], self.problems, self.records))
+
+
+class ConfigurationFormatError(_Findings, InputError):
+    """A file or data that is not a configuration (or plan) document; where the place
+    is known, ``records`` locates each problem (``code`` ``bad_configuration_format``)."""
+
     code = "bad_configuration_format"
 
+    def __init__(
+        self,
+        message: str,
+        problems: Sequence[str | Problem] | None = None,
+        records: Sequence[Problem] | None = None,
+    ) -> None:
+        super().__init__(message)
+        self._keep(problems, records)
 
-class ConfigurationError(ModurError):
+
+class ConfigurationError(_Findings, ModurError):
     """A configuration that parses but is not valid; ``problems`` lists every problem."""
 
     code = "invalid_configuration"
 
-    def __init__(self, message: str, problems: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        problems: Sequence[str | Problem] | None = None,
+        records: Sequence[Problem] | None = None,
+    ) -> None:
         super().__init__(message)
-        self.problems: list[str] = list(problems or [])
+        self._keep(problems, records)
 
 
 class StructureError(ConfigurationError):
@@ -112,14 +154,20 @@ class PlanningError(ModurError):
     code = "planning_error"
 
 
-class InvalidProblem(PlanningError):
-    """Start or goal invalid, or the two cannot be compared; ``problems`` says why."""
+class InvalidProblem(_Findings, PlanningError):
+    """Start or goal invalid, or the two cannot be compared; ``problems`` says why
+    (``records``: those located in the request, e.g. under ``start`` or ``goal``)."""
 
     code = "invalid_problem"
 
-    def __init__(self, message: str, problems: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        problems: Sequence[str | Problem] | None = None,
+        records: Sequence[Problem] | None = None,
+    ) -> None:
         super().__init__(message)
-        self.problems: list[str] = list(problems or [])
+        self._keep(problems, records)
 
 
 class NoPlanFound(PlanningError):

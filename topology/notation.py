@@ -49,6 +49,7 @@ from topology.document import (
     ModuleSpec,
 )
 from topology.errors import ConfigurationFormatError, StructureError
+from topology.problems import Problem
 from topology.structure import structure_problems
 
 __all__ = ["NotationError", "format_notation", "looks_like_notation", "parse_notation"]
@@ -188,20 +189,19 @@ def parse_notation(text: str, *, name: str | None = None) -> ConfigurationDocume
         raise NotationError("not a topology in the notation", [str(exc)]) from exc
     problems = structure_problems(document)
     if problems:
-        lines = [f"{_place(p.path, reader)}: {_placed(p.message, reader)}" for p in problems]
+        lines = [f"{_place(p, reader)}: {_placed(p.message, reader)}" for p in problems]
         raise StructureError(f"the topology has {len(lines)} structural problem(s)", lines)
     return document
 
 
-def _place(path: str, reader: _Reader) -> str:
-    """The line and column of the token a JSON path of the document comes from."""
-    m = re.match(r"^\$\.(connections|modules)\[(\d+)\]", path)
-    if m is None:
-        return path
-    index = int(m.group(2))
-    if m.group(1) == "connections":
-        return reader.places[index]
-    return list(reader.modules.values())[index]
+def _place(problem: Problem, reader: _Reader) -> str:
+    """The line and column of the token a problem of the document comes from."""
+    match problem.location:
+        case ("connections", int(index), *_):
+            return reader.places[index]
+        case ("modules", int(index), *_):
+            return list(reader.modules.values())[index]
+    return problem.path
 
 
 def _placed(message: str, reader: _Reader) -> str:

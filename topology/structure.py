@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from topology.document import ConfigurationDocument, ConnectionSpec, DockEnd, ModuleEnd
 from topology.errors import StructureError
-from topology.problems import Problem, problem_lines
+from topology.problems import Location, Problem, json_path
 
 __all__ = ["AXIS_PERPENDICULAR_TOL", "check_structure", "structure_problems"]
 
@@ -44,24 +44,26 @@ def check_structure(document: ConfigurationDocument) -> None:
         n = len(problems)
         raise StructureError(
             f"configuration has {n} structural problem{'s' if n > 1 else ''}",
-            problem_lines(problems),
+            problems,
         )
 
 
 def _id_problems(document: ConfigurationDocument) -> list[Problem]:
     problems: list[Problem] = []
     seen: dict[str, str] = {}
-    entries = [(f"$.docks[{i}].id", d.id, "dock") for i, d in enumerate(document.docks)]
-    entries += [(f"$.modules[{i}].id", m.id, "module") for i, m in enumerate(document.modules)]
-    for path, ident, kind in entries:
+    entries: list[tuple[Location, str, str]] = [
+        (("docks", i, "id"), d.id, "dock") for i, d in enumerate(document.docks)
+    ]
+    entries += [(("modules", i, "id"), m.id, "module") for i, m in enumerate(document.modules)]
+    for where, ident, kind in entries:
         if ident in seen:
             problems.append(
                 Problem(
-                    path, f"duplicate id {ident!r} ({kind}; also {seen[ident]})", "duplicate_id"
+                    where, f"duplicate id {ident!r} ({kind}; also {seen[ident]})", "duplicate_id"
                 )
             )
         else:
-            seen[ident] = path
+            seen[ident] = json_path(where)
     return problems
 
 
@@ -73,11 +75,11 @@ def _dock_axis_problems(document: ConfigurationDocument) -> list[Problem]:
     problems: list[Problem] = []
     for i, dock in enumerate(document.docks):
         nz, nx = _norm(dock.z_axis), _norm(dock.x_axis)
-        where = f"$.docks[{i}]"
+        where: Location = ("docks", i)
         if nz < 1e-9 or nx < 1e-9:
             axis = "z_axis" if nz < 1e-9 else "x_axis"
             problems.append(
-                Problem(f"{where}.{axis}", f"dock {dock.id!r}: zero vector", "bad_dock_axes")
+                Problem((*where, axis), f"dock {dock.id!r}: zero vector", "bad_dock_axes")
             )
             continue
         cos = sum(a * b for a, b in zip(dock.z_axis, dock.x_axis, strict=True)) / (nz * nx)
@@ -85,7 +87,7 @@ def _dock_axis_problems(document: ConfigurationDocument) -> list[Problem]:
             angle = math.degrees(math.acos(max(-1.0, min(1.0, cos))))
             problems.append(
                 Problem(
-                    f"{where}.x_axis",
+                    (*where, "x_axis"),
                     f"dock {dock.id!r}: x_axis is not perpendicular to z_axis "
                     f"(angle {angle:.3f} deg)",
                     "bad_dock_axes",
@@ -95,14 +97,14 @@ def _dock_axis_problems(document: ConfigurationDocument) -> list[Problem]:
 
 
 def _end_problem(
-    ids: tuple[set[str], set[str]], end: ModuleEnd | DockEnd, path: str
+    ids: tuple[set[str], set[str]], end: ModuleEnd | DockEnd, where: Location
 ) -> Problem | None:
     module_ids, dock_ids = ids
     if isinstance(end, ModuleEnd):
         if end.module not in module_ids:
-            return Problem(path, f"unknown module {end.module!r}", "unknown_module")
+            return Problem(where, f"unknown module {end.module!r}", "unknown_module")
     elif end.dock not in dock_ids:
-        return Problem(path, f"unknown dock {end.dock!r}", "unknown_dock")
+        return Problem(where, f"unknown dock {end.dock!r}", "unknown_dock")
     return None
 
 
@@ -116,10 +118,10 @@ def _connection_problems(document: ConfigurationDocument) -> list[Problem]:
     pairs: dict[frozenset[str], str] = {}
     ids = ({m.id for m in document.modules}, {d.id for d in document.docks})
     for i, conn in enumerate(document.connections):
-        where = f"$.connections[{i}]"
+        where: Location = ("connections", i)
         known = True
         for side, end in (("a", conn.a), ("b", conn.b)):
-            problem = _end_problem(ids, end, f"{where}.{side}")
+            problem = _end_problem(ids, end, (*where, side))
             if problem is not None:
                 problems.append(problem)
                 known = False
@@ -129,18 +131,18 @@ def _connection_problems(document: ConfigurationDocument) -> list[Problem]:
                 what = "connector" if isinstance(end, ModuleEnd) else "dock"
                 problems.append(
                     Problem(
-                        f"{where}.{side}",
+                        (*where, side),
                         f"{what} {_end_name(end)} is already used by {used[key]}",
                         "connector_reused" if what == "connector" else "dock_reused",
                     )
                 )
             else:
-                used[key] = f"{where}.{side}"
+                used[key] = json_path((*where, side))
         problems += _pair_problems(conn, where, known, pairs)
         if not math.isclose(math.remainder(conn.deflection_deg, 90.0), 0.0, abs_tol=1e-9):
             problems.append(
                 Problem(
-                    f"{where}.deflection_deg",
+                    (*where, "deflection_deg"),
                     f"deflection {conn.deflection_deg:g} deg of {_end_name(conn.a)} - "
                     f"{_end_name(conn.b)} is not a multiple of 90",
                     "bad_deflection",
@@ -150,7 +152,7 @@ def _connection_problems(document: ConfigurationDocument) -> list[Problem]:
 
 
 def _pair_problems(
-    conn: ConnectionSpec, where: str, known: bool, pairs: dict[frozenset[str], str]
+    conn: ConnectionSpec, where: Location, known: bool, pairs: dict[frozenset[str], str]
 ) -> list[Problem]:
     a, b = conn.a, conn.b
     if isinstance(a, DockEnd) and isinstance(b, DockEnd):
@@ -168,7 +170,7 @@ def _pair_problems(
                     "double_connection",
                 )
             ]
-        pairs.setdefault(pair, where)
+        pairs.setdefault(pair, json_path(where))
     return []
 
 
@@ -177,7 +179,7 @@ def _linkage_problems(document: ConfigurationDocument) -> list[Problem]:
         return []
     problems: list[Problem] = []
     if not document.docks:
-        problems.append(Problem("$.docks", "the configuration has modules but no dock", "no_dock"))
+        problems.append(Problem(("docks",), "the configuration has modules but no dock", "no_dock"))
     locked = _reachable_from_docks(document, locked_only=True)
     anyhow = _reachable_from_docks(document, locked_only=False)
     for i, module in enumerate(document.modules):
@@ -186,7 +188,7 @@ def _linkage_problems(document: ConfigurationDocument) -> list[Problem]:
         how = " (only through released connections)" if module.id in anyhow else ""
         problems.append(
             Problem(
-                f"$.modules[{i}]",
+                ("modules", i),
                 f"module {module.id!r} is not linked to any dock by locked connections{how}",
                 "unlinked_module",
             )

@@ -39,9 +39,9 @@ def read_document(path: str | Path) -> ConfigurationDocument:
     except UnicodeDecodeError as exc:
         raise ConfigurationFormatError(f"{path}: not UTF-8 text ({exc})") from exc
     except ConfigurationFormatError as exc:
-        raise ConfigurationFormatError(f"{path}: {exc}") from exc
+        raise ConfigurationFormatError(f"{path}: {exc}", exc.records) from exc
     except StructureError as exc:
-        raise StructureError(f"{path}: {exc}", exc.problems) from exc
+        raise StructureError(f"{path}: {exc}", exc.records or exc.problems) from exc
 
 
 def read_configuration(path: str | Path) -> Configuration:
@@ -56,7 +56,7 @@ def read_configuration(path: str | Path) -> Configuration:
     try:
         return configuration_from_document(document)
     except ConfigurationError as exc:
-        raise type(exc)(f"{path}: {exc}", exc.problems) from exc
+        raise type(exc)(f"{path}: {exc}", exc.records or exc.problems) from exc
 
 
 def read_topology(path: str | Path) -> Topology:
@@ -70,4 +70,4 @@ def read_topology(path: str | Path) -> Topology:
     try:
         return topology_from_document(document)
     except StructureError as exc:
-        raise StructureError(f"{path}: {exc}", exc.problems) from exc
+        raise StructureError(f"{path}: {exc}", exc.records or exc.problems) from exc

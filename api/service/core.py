@@ -2,8 +2,9 @@
 configuration, replaying and previewing a plan, following the robot's topology
 through an execution's journal.
 
-Configuration checks speak the configuration file's JSON paths; they become the
-problem items (JSON pointer and JSONPath) of the HTTP answers here. Planning, the one
+Configuration checks return the core's problem records (place, code, message); the
+HTTP answers render them as problem items (JSON pointer and JSONPath) without reading
+any text back. Planning, the one
 call the service runs elsewhere (in worker processes) and lets a caller choose, is
 :mod:`api.service.domain`'s.
 """
@@ -11,14 +12,13 @@ call the service runs elsewhere (in worker processes) and lets a caller choose, 
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
-from api.service.problems import ProblemItem, item
+from api.service.problems import ProblemItem, item, problem_item
 from kinematics.assembly_validation import document_problems
 from topology.canonical import canonical_key
 from topology.configuration import Configuration
@@ -27,6 +27,7 @@ from topology.document import ConfigurationDocument, document_from_data
 from topology.errors import ConfigurationFormatError, ModurError, ReplayError
 from topology.parts import Port
 from topology.plan import PlanDocument
+from topology.problems import Problem
 
 if TYPE_CHECKING:
     from kinematics.replay.report import ReplayReport
@@ -39,7 +40,6 @@ __all__ = [
     "configuration",
     "example_start",
     "goal_joint_states",
-    "parse_json_path",
     "preview_html",
     "replay_report",
     "slg_of",
@@ -55,54 +55,19 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "paper_transition"
 class ConfigurationCheck:
     """The outcome of checking a configuration document.
 
-    ``errors`` lists every problem (structural and geometric) with its place in the
-    document; ``configuration`` is the normalised document when it parsed.
+    ``problems`` lists every problem (structural and geometric) as the core's records,
+    located in the document; ``errors`` renders them as the HTTP answers' problem items.
+    ``configuration`` is the normalised document when it parsed.
     """
 
     valid: bool
-    errors: list[ProblemItem] = field(default_factory=list)
+    problems: list[Problem] = field(default_factory=list)
     key: str | None = None
     configuration: dict[str, Any] | None = None
 
-
-_TOKEN = re.compile(r"\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]|\[\"((?:[^\"\\]|\\.)*)\"\]")
-
-
-def parse_json_path(path: str) -> list[str | int]:
-    """``"$.connections[3].b"`` -> ``["connections", 3, "b"]`` (``"$"`` -> ``[]``)."""
-    out: list[str | int] = []
-    rest = path[1:] if path.startswith("$") else path
-    pos = 0
-    while pos < len(rest):
-        m = _TOKEN.match(rest, pos)
-        if m is None:
-            out.append(rest[pos:].lstrip("."))
-            break
-        name, index, quoted = m.groups()
-        out.append(name if name is not None else int(index) if index is not None else quoted)
-        pos = m.end()
-    return out
-
-
-def _format_items(exc: ConfigurationFormatError) -> list[ProblemItem]:
-    cause = exc.__cause__
-    if isinstance(cause, ValidationError):
-        items = []
-        for err in cause.errors():
-            loc = list(err["loc"])
-            # pydantic names the union member of a connection's end; files have no such level
-            loc = [
-                p
-                for i, p in enumerate(loc)
-                if not (p in ("module", "dock") and i > 0 and loc[i - 1] in ("a", "b"))
-            ]
-            items.append(item(loc, str(err["msg"]), "bad_configuration_format"))
-        return items
-    text = str(exc)
-    where, sep, detail = text.partition(": ")
-    if sep and where.startswith("$"):
-        return [item(parse_json_path(where), detail, "bad_configuration_format")]
-    return [item([], text, "bad_configuration_format")]
+    @property
+    def errors(self) -> list[ProblemItem]:
+        return [problem_item(p) for p in self.problems]
 
 
 def check_configuration(data: Any) -> ConfigurationCheck:
@@ -111,17 +76,17 @@ def check_configuration(data: Any) -> ConfigurationCheck:
     try:
         document = document_from_data(data)
     except ConfigurationFormatError as exc:
-        return ConfigurationCheck(valid=False, errors=_format_items(exc))
+        found = exc.records or [Problem((), str(exc), exc.code)]
+        return ConfigurationCheck(valid=False, problems=found)
     normalised = document.model_dump(mode="json")
     try:
         problems = document_problems(document)  # structure, then (when sound) geometry
     except ModurError as exc:  # a numerical failure on a strange document is its problem
         return ConfigurationCheck(
-            valid=False, errors=[item([], str(exc), exc.code)], configuration=normalised
+            valid=False, problems=[Problem((), str(exc), exc.code)], configuration=normalised
         )
     if problems:
-        errors = [item(parse_json_path(p.path), p.message, p.code) for p in problems]
-        return ConfigurationCheck(valid=False, errors=errors, configuration=normalised)
+        return ConfigurationCheck(valid=False, problems=problems, configuration=normalised)
     key = canonical_key(configuration_from_document(document))
     return ConfigurationCheck(valid=True, key=key, configuration=normalised)
 

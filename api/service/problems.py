@@ -21,6 +21,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from topology import errors as errs
+from topology.problems import Problem as CoreProblem
+from topology.problems import json_path, json_pointer
 
 __all__ = [
     "MAX_ECHO_CHARS",
@@ -118,16 +120,14 @@ def clip(text: str, limit: int = MAX_ECHO_CHARS) -> str:
 
 
 def item(location: Sequence[str | int], detail: str, code: str | None = None) -> ProblemItem:
-    """A problem item at ``location`` (keys and indices from the request body's root)."""
-    pointer = "#" + "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in location)
-    path = "$" + "".join(f"[{p}]" if isinstance(p, int) else _path_key(p) for p in location)
-    return ProblemItem(pointer=clip(pointer), path=clip(path), detail=clip(detail), code=code)
-
-
-def _path_key(key: str) -> str:
-    if key.isidentifier():
-        return f".{key}"
-    return "[" + json.dumps(key) + "]"
+    """A problem item at ``location`` (keys and indices from the request body's root):
+    its pointer as a URI fragment (``#`` and the RFC 6901 pointer), and its JSONPath."""
+    return ProblemItem(
+        pointer=clip("#" + json_pointer(location)),
+        path=clip(json_path(location)),
+        detail=clip(detail),
+        code=code,
+    )
 
 
 class ApiProblem(Exception):
@@ -212,30 +212,27 @@ def status_of(error: errs.ModurError) -> int:
 def problem_from_error(error: errs.ModurError, *, root: Sequence[str | int] = ()) -> dict[str, Any]:
     """A project error as a problem body (also used for a plan's ``error`` field).
 
-    ``problems`` of configuration errors become ``errors`` items located under ``root``.
+    The error's problem records (``records``: place, code, message) become ``errors``
+    items located under ``root``; an error without records has its problem lines as
+    items at ``root``.
     """
-    problems = list(getattr(error, "problems", []) or [])
+    records: list[CoreProblem] = list(getattr(error, "records", []) or [])
+    lines = [] if records else list(getattr(error, "problems", []) or [])
+    items = [problem_item(r, root) for r in records] + [item(list(root), str(p)) for p in lines]
     body = Problem(
         type=PROBLEM_TYPE_BASE + error.code,
         title=type(error).__name__,
         status=status_of(error),
         detail=clip(str(error), 2 * MAX_ECHO_CHARS),
         code=error.code,
-        errors=[problem_item(p, root) for p in problems] or None,
+        errors=items or None,
     )
     return body.model_dump(exclude_none=True)
 
 
-def problem_item(problem: Any, root: Sequence[str | int] = ()) -> ProblemItem:
-    """One entry of a ``problems`` list: a string, or a mapping with a location."""
-    if isinstance(problem, dict):
-        loc = problem.get("loc") or problem.get("location") or ()
-        if isinstance(loc, str):
-            loc = [p for p in loc.replace("[", ".").replace("]", "").split(".") if p]
-            loc = [int(p) if p.isdigit() else p for p in loc]
-        detail = str(problem.get("detail") or problem.get("message") or problem)
-        return item([*root, *loc], detail, problem.get("code"))
-    return item(list(root), str(problem))
+def problem_item(problem: CoreProblem, root: Sequence[str | int] = ()) -> ProblemItem:
+    """A problem record of the core as an item, its place under ``root``."""
+    return item([*root, *problem.location], problem.message, problem.code)
 
 
 def _validation_items(exc: RequestValidationError) -> list[ProblemItem]:

@@ -12,7 +12,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, StreamingResponse
 from api.service import core
 from api.service.context import EMPTY_BODY, NoBody, Service, ServiceDep
 from api.service.events import final_status, sse_stream
-from api.service.problems import ApiProblem, ProblemItem, item, not_found, summary
+from api.service.problems import ApiProblem, ProblemItem, item, not_found, problem_item, summary
 from api.service.schemas import CancelPublic, PlanPublic, PlanRequest, joint_states
 from api.service.store import PLAN_TERMINAL
 
@@ -41,14 +41,9 @@ async def _resolve(
         configuration: dict[str, Any] = row["configuration"]
         return configuration
     check = await service.check(ref)
-    if where == "goal" and check.errors and {e.code for e in check.errors} == {_TOPOLOGY_ONLY}:
+    if where == "goal" and check.problems and {p.code for p in check.problems} == {_TOPOLOGY_ONLY}:
         return check.configuration  # a topology-only goal: matched by its topology
-    for e in check.errors:
-        errors.append(
-            item([where], e.detail, e.code).model_copy(
-                update={"pointer": f"#/{where}" + e.pointer[1:], "path": f"$.{where}" + e.path[1:]}
-            )
-        )
+    errors += [problem_item(p, (where,)) for p in check.problems]
     return check.configuration if check.valid else None
 
 
