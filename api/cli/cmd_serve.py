@@ -11,6 +11,7 @@ need ``Authorization: Bearer <token>`` when a token is set (``MODUR_TOKEN`` or
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import signal
 import socket
@@ -132,11 +133,22 @@ def _bind(host: str, port: int) -> socket.socket:
     return sock
 
 
+def _freeze_startup_heap() -> None:
+    """Keep what start-up loaded (the planner's and the kinematics' libraries, about
+    180 000 objects) out of the garbage collector's full passes: each one walked them
+    all and held the event loop for 30-270 ms (more the busier the machine), the
+    service's own largest share of its slowest answers. What start-up made lives as
+    long as the process; what requests make is collected as before."""
+    gc.collect()
+    gc.freeze()
+
+
 def _announce(server: Any, app: Any, url: str, settings: Any) -> None:
     while not server.started:
         if server.should_exit:
             return
         time.sleep(0.05)
+    _freeze_startup_heap()
     service = app.state.service
     kind = service.robot.kind if service is not None else "?"
     modules = ", ".join(service.robot.module_ids) if service is not None else "?"
