@@ -5,8 +5,9 @@
   (the Python device, or the firmware image in simavr); the executing process is
   stopped (SIGSTOP) for 0.5 s at a random moment of every motion. Counts the runs
   that did not succeed.
-- ``service``: ``modur serve`` (simulated modules, the bridge in its own process)
-  executes the paper's plan forth and back while 8 clients POST configurations.
+- ``service``: ``modur serve`` (the bridge in its own process) executes the paper's
+  plan while 8 clients POST configurations, on its own simulated modules
+  (``service_python``) or on the firmware image in simavr (``service_firmware``).
 - ``stuck``: an SLG's encoder freezes at a random moment of a tracked move: time and
   blind travel until the module stops it (Python device: engine clock; firmware:
   simulated time of the harness).
@@ -16,11 +17,16 @@
   second of device time (STATE ``loops`` over ``uptime_ms``).
 
     .venv/bin/python bench/bench_closed_loop.py [--runs 10] [--only pause,stuck,...]
+
+``--only`` takes pause, pause_python, pause_firmware, service, service_python,
+service_firmware, stuck, spikes, rate.
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
 import json
 import multiprocessing
 import os
@@ -43,10 +49,15 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from hw_bridge.codes import Fault  # noqa: E402
-from hw_bridge.firmware_sim import build_firmware, start_firmware_device  # noqa: E402
+from hw_bridge.firmware_sim import (  # noqa: E402
+    FirmwareDevice,
+    build_firmware,
+    start_firmware_device,
+)
 from hw_bridge.framing import FrameDecoder  # noqa: E402
 from hw_bridge.link import Link  # noqa: E402
 from hw_bridge.messages import (  # noqa: E402
+    Nack,
     Open,
     ReadState,
     Segment,
@@ -56,6 +67,7 @@ from hw_bridge.messages import (  # noqa: E402
 )
 from hw_bridge.sim.fleet import SimModuleSpec, make_engine  # noqa: E402
 from hw_bridge.transport import SerialTransport  # noqa: E402
+from topology.errors import LinkError  # noqa: E402
 
 PLAN = ROOT / "tests" / "data" / "paper_transition_plan.json"
 MODUR = [sys.executable, "-m", "api.cli.main"]
@@ -80,8 +92,11 @@ def _host_python_devices(conn: Any, starts: dict[str, list[float]]) -> None:
 
 
 @contextmanager
-def python_devices(starts: dict[str, list[float]]) -> Iterator[dict[str, str]]:
-    """The Python device in a process of its own, one pty per module."""
+def python_devices(
+    starts: dict[str, list[float]], stats: dict[str, Any]
+) -> Iterator[dict[str, str]]:
+    """The Python device in a process of its own, one pty per module; ``stats`` gets
+    the longest gap between two polls of its server (``device_gap_s``)."""
     ctx = multiprocessing.get_context("spawn")
     ours, theirs = ctx.Pipe()
     proc = ctx.Process(target=_host_python_devices, args=(theirs, starts), daemon=True)
@@ -92,15 +107,42 @@ def python_devices(starts: dict[str, list[float]]) -> Iterator[dict[str, str]]:
         ours.send("stop")
         if ours.poll(10):
             report = ours.recv()
-            if report["errors"] or report["max_gap_s"] > 0.5:
+            stats["device_gap_s"] = report["max_gap_s"]
+            if report["errors"]:
                 print("simulated devices:", report, file=sys.stderr)
         proc.join(timeout=10)
 
 
+def _watch_clocks(
+    devices: list[FirmwareDevice], stop: threading.Event, stats: dict[str, Any]
+) -> None:
+    """How long a harness left its chip unanswered: the longest wait, over the modules,
+    for its answer to a ``state`` knob (asked every 0.2 s; it looks at its input every
+    0.1 ms of simulated time, so a long wait is the harness starved of CPU time: the
+    chip then answers nothing, and afterwards runs unpaced until it has caught up).
+    ``stats["device_lag_s"]`` gets it."""
+    worst = 0.0
+    while not stop.wait(0.2):
+        for device in devices:
+            asked = time.monotonic()
+            try:
+                device.state(timeout_s=5.0)
+            except LinkError:
+                continue
+            worst = max(worst, time.monotonic() - asked)
+    stats["device_lag_s"] = round(worst, 3)
+
+
 @contextmanager
-def firmware_devices(starts: dict[str, list[float]]) -> Iterator[dict[str, str]]:
+def firmware_devices(
+    starts: dict[str, list[float]], stats: dict[str, Any]
+) -> Iterator[dict[str, str]]:
+    """One simavr harness per module, the image built once; ``stats`` gets the longest
+    a harness left its chip unanswered (``device_lag_s``)."""
     build = build_firmware()
-    devices = []
+    devices: list[FirmwareDevice] = []
+    stop = threading.Event()
+    watcher = threading.Thread(target=_watch_clocks, args=(devices, stop, stats))
     try:
         for mid, angles in starts.items():
             devices.append(
@@ -108,8 +150,12 @@ def firmware_devices(starts: dict[str, list[float]]) -> Iterator[dict[str, str]]
                     mid, start_slg_deg=angles, seed=random.randrange(1000), build=build
                 )
             )
+        watcher.start()
         yield {d.module_id: d.port for d in devices}
     finally:
+        stop.set()
+        if watcher.is_alive():
+            watcher.join()
         for device in devices:
             device.close()
 
@@ -148,97 +194,161 @@ def _calibrate(ports: dict[str, str], starts: dict[str, list[float]], path: Path
     save_calibrations(path, found)
 
 
-def pause_runs(kind: str, runs: int) -> dict[str, Any]:
+def _one_pause_run(kind: str, stats: dict[str, Any]) -> tuple[dict[str, Any], int]:
     devices = python_devices if kind == "python" else firmware_devices
+    with tempfile.TemporaryDirectory() as tmp, devices(_starts(), stats) as ports:
+        journal = Path(tmp) / "journal.jsonl"
+        _calibrate(ports, _starts(), Path(tmp) / "calibration.json")
+        cmd = [*MODUR, "execute", str(PLAN), "--json", "--journal", str(journal)]
+        cmd += ["--calibration", str(Path(tmp) / "calibration.json")]
+        cmd += ["--ports", ",".join(f"{m}={p}" for m, p in ports.items())]
+        proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=ROOT
+        )
+        log: list[float] = []
+        pauser = threading.Thread(target=_pause_each_motion, args=(proc, journal, log))
+        pauser.start()
+        out, _ = proc.communicate(timeout=300)
+        pauser.join()
+        doc: dict[str, Any] = json.loads(out)
+        if doc["status"] != "succeeded":
+            doc["journal_tail"] = journal.read_text().splitlines()[-3:]
+        return doc, len(log)
+
+
+def pause_runs(kind: str, runs: int) -> dict[str, Any]:
+    """``runs`` runs of the paper's plan, each motion paused once. A run whose set-up
+    (calibration) failed is not a run of the executor: counted apart, with its error."""
     statuses: list[str] = []
-    errors: list[str] = []
+    errors: list[Any] = []
+    setup_failed: list[str] = []
+    lags: list[float] = []
     pauses = 0
-    for _ in range(runs):
-        with tempfile.TemporaryDirectory() as tmp, devices(_starts()) as ports:
-            journal = Path(tmp) / "journal.jsonl"
-            _calibrate(ports, _starts(), Path(tmp) / "calibration.json")
-            cmd = [*MODUR, "execute", str(PLAN), "--json", "--journal", str(journal)]
-            cmd += ["--calibration", str(Path(tmp) / "calibration.json")]
-            cmd += ["--ports", ",".join(f"{m}={p}" for m, p in ports.items())]
-            proc = subprocess.Popen(
-                cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=ROOT
+    while len(statuses) < runs:
+        stats: dict[str, Any] = {}
+        try:
+            doc, paused = _one_pause_run(kind, stats)
+        except LinkError as exc:  # calibrating before the run: the rig, not the run
+            setup_failed.append(f"{exc} (device lag {stats})")
+            print(f"  {kind} set-up failed: {exc} {stats}", file=sys.stderr, flush=True)
+            if len(setup_failed) > runs // 5:
+                break
+            continue
+        pauses += paused
+        statuses.append(doc["status"])
+        lag = stats.get("device_lag_s", stats.get("device_gap_s", 0.0))
+        lags.append(lag)
+        line = f"  {kind} run {len(statuses)}: {doc['status']}, device lag {lag} s"
+        if doc["error"]:
+            errors.append(
+                {"error": doc["error"], "device_lag_s": lag, "journal": doc["journal_tail"]}
             )
-            log: list[float] = []
-            pauser = threading.Thread(target=_pause_each_motion, args=(proc, journal, log))
-            pauser.start()
-            out, _ = proc.communicate(timeout=300)
-            pauser.join()
-            pauses += len(log)
-            doc = json.loads(out)
-            statuses.append(doc["status"])
-            if doc["error"]:
-                errors.append(doc["error"])
-    failed = sum(s != "succeeded" for s in statuses)
-    return {"runs": runs, "pauses": pauses, "not_succeeded": failed, "errors": errors[:3]}
+            line += f": {json.dumps(errors[-1])}"
+        print(line, file=sys.stderr, flush=True)
+    return {
+        "runs": len(statuses),
+        "pauses": pauses,
+        "not_succeeded": sum(s != "succeeded" for s in statuses),
+        "device_lag_s_max": max(lags, default=0.0),
+        "device_lag_s_median": statistics.median(lags) if lags else 0.0,
+        "setup_failed": len(setup_failed),
+        "errors": errors[:5],
+        "setup_errors": setup_failed[:3],
+    }
 
 
 # ------------------------------------------------------------------ service
-def service_runs(runs: int, clients: int = 8) -> dict[str, Any]:
-    """One fresh service per run (the robot then starts where the plan starts)."""
+async def _service_run(port: int, clients: int) -> tuple[str, Any, int, int]:
+    """Plan the paper's transition, then execute it while ``clients`` connections POST
+    the start configuration back to back: status, error, configurations stored, and
+    POSTs refused."""
     sys.path.insert(0, str(ROOT / "bench"))
-    from bench_service import Client, start_server
+    from bench_service import EXAMPLES, Connection
 
-    examples = ROOT / "examples" / "paper_transition"
-    start = json.loads((examples / "start.json").read_text())
-    goal = json.loads((examples / "goal.json").read_text())
+    start = json.loads((EXAMPLES / "start.json").read_text())
+    goal = json.loads((EXAMPLES / "goal.json").read_text())
+    main = Connection(port)
+    plan = await main.json("POST", "/plans", {"start": start, "goal": goal})
+    while plan["status"] in ("queued", "running"):
+        await asyncio.sleep(0.2)
+        plan = await main.json("GET", f"/plans/{plan['id']}")
+    if plan["status"] != "succeeded":
+        raise SystemExit(f"planning failed: {plan.get('error')}")
+    stop = asyncio.Event()
+    counts = {"stored": 0, "refused": 0}
+
+    async def post_configurations() -> None:
+        mine = Connection(port)
+        while not stop.is_set():
+            status, _, _ = await mine.request("POST", "/configurations", start)
+            counts["stored" if status == 201 else "refused"] += 1
+        mine.close()
+
+    load = [asyncio.create_task(post_configurations()) for _ in range(clients)]
+    try:
+        execution = await main.json("POST", "/executions", {"plan_id": plan["id"]})
+        if "id" not in execution:
+            raise SystemExit(f"POST /executions refused: {execution}")
+        last, gap = time.monotonic(), 0.0
+        while execution["status"] in ("queued", "running"):
+            await asyncio.sleep(0.2)
+            execution = await main.json("GET", f"/executions/{execution['id']}")
+            gap, last = max(gap, time.monotonic() - last), time.monotonic()
+    finally:
+        stop.set()
+        await asyncio.gather(*load)
+        main.close()
+    error = execution.get("error")
+    if error:  # what the journal said last, and how starved this process was meanwhile
+        error = {
+            "detail": error.get("detail"),
+            "journal": execution["journal"][-3:],
+            "longest_poll_s": round(gap, 2),
+        }
+    return execution["status"], error, counts["stored"], counts["refused"]
+
+
+def service_runs(kind: str, runs: int, clients: int = 8) -> dict[str, Any]:
+    """One fresh service per run (the robot then starts where the plan starts): its own
+    simulated modules (``python``), or the firmware image in simavr on the ports it is
+    given (``firmware``, with their calibration file)."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    from bench_service import MODUR as SERVE
+    from bench_service import start
+
     statuses: list[str] = []
     errors: list[Any] = []
-    posts = [0]
+    stored = refused = 0
+    starts = json.loads((ROOT / "examples" / "paper_transition" / "start.json").read_text())
+    angles = {m["id"]: [float(a) for a in m["slg_deg"]] for m in starts["modules"]}
     for _ in range(runs):
-        with tempfile.TemporaryDirectory() as tmp:
-            proc, host, port = start_server(Path(tmp) / "bench.sqlite3")
-            stop = threading.Event()
-
-            def post_configurations(
-                host: str = host, port: int = port, stop: threading.Event = stop
-            ) -> None:
-                mine = Client(host, port)
-                while not stop.is_set():
-                    mine.request("POST", "/configurations", start)
-                    posts[0] += 1
-
-            load = [threading.Thread(target=post_configurations) for _ in range(clients)]
+        with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
+            cmd = [str(SERVE), "serve", "--port", "0", "--db", f"{tmp}/b.sqlite3"]
+            stats: dict[str, Any] = {}
+            if kind == "firmware":  # calibrated where they start, as a lab does
+                ports = stack.enter_context(firmware_devices(angles, stats))
+                _calibrate(ports, angles, Path(tmp) / "calibration.json")
+                cmd += ["--ports", ",".join(f"{m}={p}" for m, p in ports.items())]
+                cmd += ["--calibration", str(Path(tmp) / "calibration.json")]
+            proc, port = start(cmd)
             try:
-                client = Client(host, port)
-                plan = client.json("POST", "/plans", {"start": start, "goal": goal})
-                while (body := client.json("GET", f"/plans/{plan['id']}"))["status"] in (
-                    "queued",
-                    "running",
-                ):
-                    time.sleep(0.2)
-                if body["status"] != "succeeded":
-                    raise SystemExit(f"planning failed: {body.get('error')}")
-                for thread in load:
-                    thread.start()
-                created = client.json("POST", "/executions", {"plan_id": plan["id"]})
-                if "id" not in created:
-                    raise SystemExit(f"POST /executions refused: {created}")
-                while (body := client.json("GET", f"/executions/{created['id']}"))["status"] in (
-                    "queued",
-                    "running",
-                ):
-                    time.sleep(0.2)
-                statuses.append(body["status"])
-                if body["error"]:
-                    errors.append(body["error"].get("detail"))
+                status, error, n, bad = asyncio.run(_service_run(port, clients))
             finally:
-                stop.set()
-                for thread in load:
-                    if thread.is_alive():
-                        thread.join()
                 proc.terminate()
                 proc.wait(timeout=60)
-    failed = sum(s != "succeeded" for s in statuses)
+        statuses.append(status)
+        stored, refused = stored + n, refused + bad
+        line = f"  service ({kind}) run {len(statuses)}: {status}, {n} stored {stats}"
+        if error:
+            errors.append({**error, **stats})
+            line += f": {json.dumps(errors[-1])}"
+        print(line, file=sys.stderr, flush=True)
     return {
         "runs": len(statuses),
-        "not_succeeded": failed,
-        "configuration_posts": posts[0],
-        "errors": errors[:3],
+        "not_succeeded": sum(s != "succeeded" for s in statuses),
+        "configurations_stored": stored,
+        "configuration_posts_refused": refused,
+        "errors": errors[:5],
     }
 
 
@@ -341,10 +451,41 @@ def spike_runs(runs: int) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------- rate
-def control_rate(modules: int = 6, seconds: float = 3.0) -> dict[str, Any]:
+_SEGMENT_MS = 200
+
+
+def _stream(link: Link, state: State, seconds: float) -> tuple[list[tuple[int, int]], int]:
+    """Keep ``link``'s module tracking all six SLGs for ``seconds`` (segments streamed
+    about 1 s ahead, as the host does), reading STATE every 0.1 s: the (uptime_ms,
+    passes so far) of every reading and the number of segments refused."""
+    target = tuple((s.raw + 5) % 4096 for s in state.sensors)
+    t_next, k, refused = state.uptime_ms + 20, 0, 0
+    end_ms = state.uptime_ms + round(1000 * seconds)
+    points, passes, last = [(state.uptime_ms, 0)], 0, state
+    while last.uptime_ms < end_ms:
+        while t_next < min(last.uptime_ms + 1000, end_ms):
+            k += 1
+            reply = link.request(Segment(k, t_next, t_next + _SEGMENT_MS, 0x3F, target))
+            refused += isinstance(reply, Nack)
+            t_next += _SEGMENT_MS
+        time.sleep(0.1)
+        reply = link.request(ReadState())
+        assert isinstance(reply, State)
+        passes += (reply.loops - last.loops) & 0xFFFF
+        points.append((reply.uptime_ms, passes))
+        last = reply
+    return points, refused
+
+
+def control_rate(modules: int = 6, seconds: float = 10.0) -> dict[str, Any]:
+    """Control passes per second of device time while each module tracks all six SLGs
+    for ``seconds``. STATE counts the passes (``loops``) and carries the module's clock
+    in whole ms; the rate is the slope of a straight line through the ~100 readings
+    (the count between just two readings is one pass more or less, depending on where
+    they fall between two passes: +-0.1 Hz over 10 s, +-0.4 Hz over 2.5 s)."""
     build = build_firmware()
     devices = [start_firmware_device(f"r{k}", seed=k, build=build) for k in range(modules)]
-    links = []
+    links: list[Link] = []
     try:
         for device in devices:
             link = Link(SerialTransport(device.port), expect_id=device.module_id)
@@ -352,22 +493,28 @@ def control_rate(modules: int = 6, seconds: float = 3.0) -> dict[str, Any]:
             links.append(link)
         first = [link.request(ReadState()) for link in links]
         wall0 = time.monotonic()
-        for link, state in zip(links, first, strict=True):
+        results: list[tuple[list[tuple[int, int]], int] | None] = [None] * modules
+
+        def run(i: int) -> None:
+            state = first[i]
             assert isinstance(state, State)
-            target = tuple((s.raw + 5) % 4096 for s in state.sensors)
-            t0 = state.uptime_ms + 20
-            for k in range(int(seconds / 0.2) + 2):  # queued in time; 16 slots
-                if k < 15:
-                    link.request(Segment(k + 1, t0 + 200 * k, t0 + 200 * (k + 1), 0x3F, target))
-        time.sleep(min(seconds, 2.5))
-        last = [link.request(ReadState()) for link in links]
+            results[i] = _stream(links[i], state, seconds)
+
+        threads = [threading.Thread(target=run, args=(i,)) for i in range(modules)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
         wall = time.monotonic() - wall0
-        rates, speed = [], []
-        for a, b in zip(first, last, strict=True):
-            assert isinstance(a, State) and isinstance(b, State)
-            dt = (b.uptime_ms - a.uptime_ms) / 1000
-            rates.append(((b.loops - a.loops) & 0xFFFF) / dt)
-            speed.append(dt / wall)
+        rates, ends, speed, refused = [], [], [], 0
+        for got in results:
+            assert got is not None
+            points, n = got
+            refused += n
+            t_ms, count = np.array(points, dtype=float).T
+            rates.append(1000 * float(np.polyfit(t_ms, count, 1)[0]))
+            ends.append(1000 * count[-1] / (t_ms[-1] - t_ms[0]))
+            speed.append((t_ms[-1] - t_ms[0]) / 1000 / wall)
     finally:
         for link in links:
             link.close()
@@ -375,8 +522,12 @@ def control_rate(modules: int = 6, seconds: float = 3.0) -> dict[str, Any]:
             device.close()
     return {
         "modules": modules,
-        "rate_hz_min": round(min(rates), 1),
-        "rate_hz_median": round(statistics.median(rates), 1),
+        "window_s": seconds,
+        "rate_hz_min": round(min(rates), 2),
+        "rate_hz_median": round(statistics.median(rates), 2),
+        "rate_hz_max": round(max(rates), 2),
+        "two_reading_rate_hz_min": round(min(ends), 2),
+        "segments_refused": refused,
         "simulated_per_wall_s": round(statistics.median(speed), 2),
     }
 
@@ -397,13 +548,14 @@ def main() -> int:
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"machine: {_cpu()}, {os.cpu_count()} cores; load before {load}")
     figures: dict[str, Any] = {}
-    if "pause" in only or "pause_python" in only:
-        for kind in ("python", "firmware") if "pause" in only else ("python",):
+    kinds = [k for k in ("python", "firmware") if {"pause", f"pause_{k}"} & only]
+    if kinds:
+        for kind in kinds:
             figures[f"pause_{kind}"] = pause_runs(kind, args.runs)
             print(f"pause_{kind}", json.dumps(figures[f"pause_{kind}"]), flush=True)
-    if "service" in only:
-        figures["service"] = service_runs(args.runs)
-        print("service", json.dumps(figures["service"]), flush=True)
+    for kind in [k for k in ("python", "firmware") if {"service", f"service_{k}"} & only]:
+        figures[f"service_{kind}"] = service_runs(kind, args.runs)
+        print(f"service_{kind}", json.dumps(figures[f"service_{kind}"]), flush=True)
     if "stuck" in only:
         for kind, trials in (("python", 20), ("firmware", 5)):
             figures[f"stuck_{kind}"] = stuck_trials(kind, trials)

@@ -38,6 +38,9 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--sim", metavar="M1,M2,..", help="simulate these module ids")
     p.add_argument("--ports", metavar="M=PORT,..", help="real modules on these serial ports")
+    p.add_argument(
+        "--calibration", type=Path, help="calibration file of the real modules (--ports)"
+    )
     p.add_argument("--db", type=Path, default=Path("modur.sqlite3"), help="SQLite file")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (%(default)s)")
     p.add_argument("--port", type=int, default=8000, help="TCP port, 0 for any (%(default)s)")
@@ -101,7 +104,10 @@ def _warn_if_readable(path: Path) -> None:
 def settings_from_args(args: argparse.Namespace) -> Any:
     """The service settings the flags describe (checked)."""
     from api.service.settings import ServiceSettings, parse_module_list
+    from hw_bridge.calibration import load_calibrations
 
+    if args.calibration is not None:
+        load_calibrations(args.calibration)  # unreadable: said now, not by the bridge
     return ServiceSettings(
         db_path=args.db,
         host=args.host,
@@ -114,6 +120,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         **({} if args.time_limit is None else {"default_time_limit_s": args.time_limit}),
         max_time_limit_s=max(3600.0, args.time_limit or 0.0),
         allowed_hosts=tuple(args.allowed_host),
+        calibration=args.calibration,
     ).check()
 
 

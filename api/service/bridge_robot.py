@@ -17,6 +17,7 @@ import logging
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,7 +32,7 @@ from api.service.robot import (
 )
 from api.service.settings import ServiceSettings
 from api.service.store import Store
-from hw_bridge.calibration import calibrate
+from hw_bridge.calibration import calibrate, load_calibrations
 from hw_bridge.client import ModuleClient, Reading
 from hw_bridge.codes import SensorStatus
 from hw_bridge.discovery import open_link
@@ -292,6 +293,7 @@ class BridgeSpec:
     known_slg_deg: dict[str, Any]
     configuration: dict[str, Any] | None
     start_tolerance_deg: float
+    calibration: Path | None = None
 
 
 def bridge_spec(settings: ServiceSettings, store: Store) -> BridgeSpec:
@@ -319,21 +321,25 @@ def bridge_spec(settings: ServiceSettings, store: Store) -> BridgeSpec:
         known,
         configuration,
         float(settings.start_tolerance_deg),
+        settings.calibration,
     )
 
 
 def build_bridge(spec: BridgeSpec) -> BridgeRobot:
-    """Open every link of ``spec`` in this process; simulated modules are calibrated
-    where they start.
+    """Open every link of ``spec`` in this process; hardware modules take their
+    calibration from the spec's file, simulated ones are calibrated where they start.
 
     Raises:
         BridgeError: a hardware port cannot be opened or reports another module.
+        ConfigurationFormatError: the calibration file cannot be read.
     """
     clients: dict[str, ModuleClient] = {}
     server: SimServer | None = None
+    calibrations = load_calibrations(spec.calibration) if spec.calibration else {}
     try:
         for module_id, port in sorted(spec.hardware.items()):
-            clients[module_id] = ModuleClient(open_link(port, expect_id=module_id))
+            link = open_link(port, expect_id=module_id)
+            clients[module_id] = ModuleClient(link, calibrations.get(module_id))
         if spec.sim_ids:
             specs = _sim_specs(
                 spec.sim_ids, spec.known_slg_deg, _locked_connectors(spec.configuration)

@@ -88,6 +88,9 @@ class ServiceSettings:
             state before an execution is refused.
         allowed_hosts: host names the ``Host`` header may name besides the loopback
             names and ``host`` (``--allowed-host``); see :meth:`host_allowlist`.
+        calibration: the calibration file of the hardware modules (``--calibration``,
+            as ``modur execute`` takes it; ``hw_bridge.calibration``); ``None``: their
+            sensors' nominal calibration.
     """
 
     db_path: Path = DEFAULT_DB_PATH
@@ -103,6 +106,7 @@ class ServiceSettings:
     max_attempts: int = 2
     start_tolerance_deg: float = 3.0
     allowed_hosts: tuple[str, ...] = ()
+    calibration: Path | None = None
 
     def host_allowlist(self) -> tuple[str, ...]:
         """Every name a request's ``Host`` may give: the loopback names, the listening
