@@ -113,32 +113,44 @@ def python_devices(
         proc.join(timeout=10)
 
 
+_BOOT_DELAY_S = 0.1  # start_firmware_device's default: the chip stands still this long per open
+
+
 def _watch_clocks(
     devices: list[FirmwareDevice], stop: threading.Event, stats: dict[str, Any]
 ) -> None:
-    """How long a harness left its chip unanswered: the longest wait, over the modules,
-    for its answer to a ``state`` knob (asked every 0.2 s; it looks at its input every
-    0.1 ms of simulated time, so a long wait is the harness starved of CPU time: the
-    chip then answers nothing, and afterwards runs unpaced until it has caught up).
-    ``stats["device_lag_s"]`` gets it."""
-    worst = 0.0
+    """How a harness starved of CPU time failed its chip, asked every 0.2 s with a
+    ``state`` knob: ``device_unanswered_s``, the longest wait for the answer (it looks
+    at its input every 0.1 ms of simulated time: the chip answered nothing meanwhile);
+    ``device_lag_s``, the most the simulated clock fell behind the wall clock (beyond
+    the boot delay of each reset; it then runs unpaced until it has caught up)."""
+    first: dict[str, tuple[float, float, int]] = {}
+    unanswered = lag = 0.0
     while not stop.wait(0.2):
         for device in devices:
             asked = time.monotonic()
             try:
-                device.state(timeout_s=5.0)
+                event = device.state(timeout_s=5.0)
             except LinkError:
                 continue
-            worst = max(worst, time.monotonic() - asked)
-    stats["device_lag_s"] = round(worst, 3)
+            now = time.monotonic()
+            unanswered = max(unanswered, now - asked)
+            resets = sum(e.get("event") == "reset" for e in list(device.events))
+            wall0, sim0, resets0 = first.setdefault(
+                device.module_id, (now, event["t_ns"] / 1e9, resets)
+            )
+            behind = (now - wall0) - (event["t_ns"] / 1e9 - sim0)
+            lag = max(lag, behind - _BOOT_DELAY_S * (resets - resets0))
+    stats["device_unanswered_s"] = round(unanswered, 3)
+    stats["device_lag_s"] = round(lag, 3)
 
 
 @contextmanager
 def firmware_devices(
     starts: dict[str, list[float]], stats: dict[str, Any]
 ) -> Iterator[dict[str, str]]:
-    """One simavr harness per module, the image built once; ``stats`` gets the longest
-    a harness left its chip unanswered (``device_lag_s``)."""
+    """One simavr harness per module, the image built once; ``stats`` gets how far
+    their harnesses were starved (:func:`_watch_clocks`)."""
     build = build_firmware()
     devices: list[FirmwareDevice] = []
     stop = threading.Event()
@@ -238,11 +250,9 @@ def pause_runs(kind: str, runs: int) -> dict[str, Any]:
         statuses.append(doc["status"])
         lag = stats.get("device_lag_s", stats.get("device_gap_s", 0.0))
         lags.append(lag)
-        line = f"  {kind} run {len(statuses)}: {doc['status']}, device lag {lag} s"
+        line = f"  {kind} run {len(statuses)}: {doc['status']}, {stats}"
         if doc["error"]:
-            errors.append(
-                {"error": doc["error"], "device_lag_s": lag, "journal": doc["journal_tail"]}
-            )
+            errors.append({"error": doc["error"], **stats, "journal": doc["journal_tail"]})
             line += f": {json.dumps(errors[-1])}"
         print(line, file=sys.stderr, flush=True)
     return {

@@ -106,7 +106,7 @@ class ModuleClient:
         # clock may drift against the host's when its machine is busy.
         self._clock: deque[tuple[float, float]] = deque(maxlen=8)
         self._segment_id = 0
-        self._last_t1_ms = 0
+        self._last_t1_ms = self._refused_t1_ms = 0
 
     @property
     def module_id(self) -> str:
@@ -189,8 +189,17 @@ class ModuleClient:
         # Never past the horizon as the latest STATE places the module's clock.
         latest = self._latest_device_ms() + HORIZON_MS - 200
         t1_ms = max(min(self.device_ms(t1_s), latest), t0_ms + 1)
-        self._last_t1_ms = t1_ms
+        self._refused_t1_ms, self._last_t1_ms = self._last_t1_ms, t1_ms
         return Segment(self._segment_id, t0_ms, t1_ms, mask, raw)
+
+    def segment_again(
+        self, t0_s: float, t1_s: float, mask: int, target_rad: npt.ArrayLike
+    ) -> Segment:
+        """The last segment, which the module refused as out of its time window (its
+        clock was behind the estimate), placed again by a STATE read now."""
+        self._last_t1_ms = self._refused_t1_ms
+        self.read()
+        return self.segment(t0_s, t1_s, mask, target_rad)
 
     def begin_segment(self, segment: Segment) -> int:
         return self.link.send(segment)

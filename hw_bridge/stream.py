@@ -38,6 +38,7 @@ from .client import ModuleClient, Reading
 from .codes import HORIZON_MS, STALL_MS, Fault, NackReason, SensorStatus
 from .control import StopRequested, read_all
 from .hapid import DEFAULT_HAPID, HapidSettings, plan_stages
+from .messages import Nack
 from .transport import Clock
 
 __all__ = ["DEFAULT_STREAM", "ModuleStream", "StreamSettings", "stream_motion"]
@@ -216,6 +217,12 @@ def _slg(index: int) -> str:
     return SLG_NAMES[index] if 0 <= index < len(SLG_NAMES) else "?"
 
 
+def _send_again(stream: ModuleStream, item: tuple[float, float, FloatArray]) -> Nack | None:
+    client = stream.client
+    segment = client.segment_again(item[0], item[1], stream.mask, item[2])
+    return client.finish_segment(client.begin_segment(segment))
+
+
 def _send_due(
     streams: Mapping[str, ModuleStream],
     due: Mapping[str, list[tuple[float, float, FloatArray]]],
@@ -248,6 +255,17 @@ def _send_due(
                     stream.update(stream.client.read(), clock.now())
                 except BridgeError as exc:
                     errors.append(exc)
+                    continue
+            if nack.reason == NackReason.BAD_VALUE:
+                # Placed past the module's horizon by its own clock, which was behind
+                # the host's estimate (a simulated chip starved of CPU time falls
+                # behind): placed again once by a fresh reading of that clock.
+                try:
+                    nack = _send_again(streams[mid], due[mid][k])
+                except BridgeError as exc:
+                    errors.append(exc)
+                    continue
+                if nack is None:
                     continue
             if nack.reason == NackReason.LATE:
                 # Its window passed on the way (a host stall): the next one follows,
