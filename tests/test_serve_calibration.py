@@ -27,7 +27,7 @@ def test_an_unreadable_calibration_file_is_named_before_the_service_starts(
     tmp_path: Path,
 ) -> None:
     missing = tmp_path / "nowhere.json"
-    with pytest.raises(ConfigurationFormatError, match="nowhere.json: cannot read calibration"):
+    with pytest.raises(ConfigurationFormatError, match=r"nowhere\.json: cannot read calibration"):
         cmd_serve.settings_from_args(_args(tmp_path, "--calibration", str(missing)))
 
 
