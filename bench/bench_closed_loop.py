@@ -13,8 +13,9 @@
   simulated time of the harness).
 - ``spikes``: the rotation plan with 30-deg spikes in 5 % of reads (Python device,
   virtual clock): commands that drove a motor away from its target.
-- ``rate``: six firmware modules in simavr at once, each tracking: control passes per
-  second of device time (STATE ``loops`` over ``uptime_ms``).
+- ``rate``: six firmware modules in simavr at once, each tracking all six SLGs for 10 s
+  (segments streamed about 1 s ahead): control passes per second of device time, the
+  slope of STATE ``loops`` against ``uptime_ms`` over readings every 0.1 s.
 
     .venv/bin/python bench/bench_closed_loop.py [--runs 10] [--only pause,stuck,...]
 
