@@ -11,6 +11,7 @@ need ``Authorization: Bearer <token>`` when a token is set (``MODUR_TOKEN`` or
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import signal
 import socket
@@ -37,6 +38,9 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--sim", metavar="M1,M2,..", help="simulate these module ids")
     p.add_argument("--ports", metavar="M=PORT,..", help="real modules on these serial ports")
+    p.add_argument(
+        "--calibration", type=Path, help="calibration file of the real modules (--ports)"
+    )
     p.add_argument("--db", type=Path, default=Path("modur.sqlite3"), help="SQLite file")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (%(default)s)")
     p.add_argument("--port", type=int, default=8000, help="TCP port, 0 for any (%(default)s)")
@@ -100,7 +104,10 @@ def _warn_if_readable(path: Path) -> None:
 def settings_from_args(args: argparse.Namespace) -> Any:
     """The service settings the flags describe (checked)."""
     from api.service.settings import ServiceSettings, parse_module_list
+    from hw_bridge.calibration import load_calibrations
 
+    if args.calibration is not None:
+        load_calibrations(args.calibration)  # unreadable: said now, not by the bridge
     return ServiceSettings(
         db_path=args.db,
         host=args.host,
@@ -113,6 +120,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         **({} if args.time_limit is None else {"default_time_limit_s": args.time_limit}),
         max_time_limit_s=max(3600.0, args.time_limit or 0.0),
         allowed_hosts=tuple(args.allowed_host),
+        calibration=args.calibration,
     ).check()
 
 
@@ -132,11 +140,22 @@ def _bind(host: str, port: int) -> socket.socket:
     return sock
 
 
+def _freeze_startup_heap() -> None:
+    """Keep what start-up loaded (the planner's and the kinematics' libraries, about
+    180 000 objects) out of the garbage collector's full passes: each one walked them
+    all and held the event loop for 30-270 ms (more the busier the machine), the
+    service's own largest share of its slowest answers. What start-up made lives as
+    long as the process; what requests make is collected as before."""
+    gc.collect()
+    gc.freeze()
+
+
 def _announce(server: Any, app: Any, url: str, settings: Any) -> None:
     while not server.started:
         if server.should_exit:
             return
         time.sleep(0.05)
+    _freeze_startup_heap()
     service = app.state.service
     kind = service.robot.kind if service is not None else "?"
     modules = ", ".join(service.robot.module_ids) if service is not None else "?"
