@@ -218,9 +218,13 @@ def _element_gaps(
     pairs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     tolerance_mm: float,
     hit_states: np.ndarray | None,
+    *,
+    exact: bool = False,
 ) -> FloatArray:
-    """Exact gaps (negative: overlap) between element ei of module i and ej of j,
-    cheapest kinds first; +inf for pairs skipped because their state already collides."""
+    """Gaps (negative: overlap) between element ei of module i and ej of j, cheapest
+    kinds first; +inf for pairs skipped because their state already collides. Exact
+    where they may touch; positive gaps of pucks clear of the other's slab are lower
+    bounds (the collision test needs no more) unless ``exact``."""
     b, i, ei, j, ej = pairs
     gaps = np.full(len(b), np.inf)
     cap_i, cap_j = ei >= _N_PUCKS, ej >= _N_PUCKS
@@ -231,13 +235,16 @@ def _element_gaps(
         ),
         (
             cap_i & ~cap_j,
-            lambda k: _capsule_puck_gaps(el, (b[k], i[k], ei[k]), (b[k], j[k], ej[k])),
+            lambda k: _capsule_puck_gaps(el, (b[k], i[k], ei[k]), (b[k], j[k], ej[k]), exact),
         ),
         (
             ~cap_i & cap_j,
-            lambda k: _capsule_puck_gaps(el, (b[k], j[k], ej[k]), (b[k], i[k], ei[k])),
+            lambda k: _capsule_puck_gaps(el, (b[k], j[k], ej[k]), (b[k], i[k], ei[k]), exact),
         ),
-        (~cap_i & ~cap_j, lambda k: _puck_puck_gaps(el, (b[k], i[k], ei[k]), (b[k], j[k], ej[k]))),
+        (
+            ~cap_i & ~cap_j,
+            lambda k: _puck_puck_gaps(el, (b[k], i[k], ei[k]), (b[k], j[k], ej[k]), exact),
+        ),
     )
     for kind, gap_of in stages:
         k = kind if hit_states is None else kind & ~hit_states[b]
@@ -258,7 +265,9 @@ def _capsule_capsule_gaps(el: BodyElements, a: _Element, b: _Element) -> FloatAr
     return core - 2 * el.band_ball_mm
 
 
-def _capsule_puck_gaps(el: BodyElements, capsule: _Element, puck: _Element) -> FloatArray:
+def _capsule_puck_gaps(
+    el: BodyElements, capsule: _Element, puck: _Element, exact: bool = False
+) -> FloatArray:
     """Gaps between capsules and pucks; exact where they may touch. Pucks are flat: a
     capsule wholly on one side of a puck's slab is clear of it (the common case beside
     a mated face), which spares the iterative distance."""
@@ -266,7 +275,7 @@ def _capsule_puck_gaps(el: BodyElements, capsule: _Element, puck: _Element) -> F
     centre, normal = el.puck_centres[puck], el.puck_normals[puck]
     reach = el.band_ball_mm + el.puck_ball_mm
     h = np.einsum("mek,mk->me", seg - centre[:, None, :], normal)
-    clear = (h.min(axis=-1) > reach) | (h.max(axis=-1) < -reach)
+    clear = ((h.min(axis=-1) > reach) | (h.max(axis=-1) < -reach)) & (not exact)
     gaps = np.where(clear, np.maximum(np.abs(h).min(axis=-1) - reach, 0.0), 0.0)
     k = ~clear
     if k.any():
@@ -276,7 +285,9 @@ def _capsule_puck_gaps(el: BodyElements, capsule: _Element, puck: _Element) -> F
     return gaps
 
 
-def _puck_puck_gaps(el: BodyElements, first: _Element, second: _Element) -> FloatArray:
+def _puck_puck_gaps(
+    el: BodyElements, first: _Element, second: _Element, exact: bool = False
+) -> FloatArray:
     """Gaps between pucks; a slab test first, the rim-sampled distance for the rest."""
     c1, n1 = el.puck_centres[first], el.puck_normals[first]
     c2, n2 = el.puck_centres[second], el.puck_normals[second]
@@ -287,7 +298,7 @@ def _puck_puck_gaps(el: BodyElements, first: _Element, second: _Element) -> Floa
     sin = np.linalg.norm(np.cross(n1, n2), axis=-1)
     lower = np.maximum(np.abs(h12), np.abs(h21)) - a * sin
     gaps = np.maximum(lower - reach, 0.0)
-    k = lower <= reach
+    k = (lower <= reach) | exact
     if k.any():
         disc = np.full(int(k.sum()), a)
         gaps[k] = disc_disc_distance(c1[k], n1[k], disc, c2[k], n2[k], disc) - reach

@@ -45,7 +45,8 @@ def test_golden_plan_is_valid() -> None:
     report = run(golden())
     assert report.ok, report.first_violation
     out = report.to_json()
-    assert out["ok"] is True and out["start"] == {"ok": True} and out["goal"] == {"ok": True}
+    assert out["ok"] is True and out["goal"] == {"ok": True}
+    assert out["start"]["ok"] is True and "violation" not in out["start"]  # and its margins
     [step] = out["steps"]
     assert step["ok"] is True and "violation" not in step and step["kind"] == "transition"
     # every SLG moved at most max_step_rad between samples

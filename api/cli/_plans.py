@@ -11,9 +11,11 @@ from rich.table import Table
 from rich.text import Text
 
 from api.cli._common import read_json_text
+from kinematics.replay.margins import StepMargins
 from kinematics.replay.report import ReplayReport, Violation
 from topology.errors import InputError
 from topology.plan import ConnectionChange, PlanDocument
+from topology.units import rad_to_deg
 
 __all__ = ["console", "print_report", "read_plan", "step_table"]
 
@@ -65,7 +67,8 @@ def _change(change: ConnectionChange | None) -> str:
 
 def step_table(plan: PlanDocument, report: ReplayReport, *, title: str = "") -> Table:
     """One row per plan step: times, what moves (from the waypoints), connector
-    changes, samples checked and the replay's verdict."""
+    changes, samples checked, the margins (nearest bodies and which pair, edge range
+    and clearance, peak SLG rate against its limit) and the replay's verdict."""
     table = Table(title=title or None, show_lines=False)
     for name, justify in (
         ("#", "right"),
@@ -75,6 +78,10 @@ def step_table(plan: PlanDocument, report: ReplayReport, *, title: str = "") -> 
         ("connect", "left"),
         ("release", "left"),
         ("samples", "right"),
+        ("bodies (mm)", "left"),
+        ("edge (deg)", "right"),
+        ("clearance (deg)", "right"),
+        ("SLG rate (deg/s)", "right"),
         ("replay", "left"),
     ):
         table.add_column(name, justify=justify)  # type: ignore[arg-type]
@@ -93,6 +100,26 @@ def step_table(plan: PlanDocument, report: ReplayReport, *, title: str = "") -> 
             _change(step.connect),
             _change(step.release),
             str(result.samples),
+            *_margin_cells(result.margins),
             verdict,
         )
     return table
+
+
+def _margin_cells(margins: StepMargins | None) -> tuple[str, str, str, str]:
+    """The smallest body gap (which pair), edge and clearance margins, peak rate/limit."""
+    if margins is None:
+        return "", "", "", ""
+    bodies = ""
+    if margins.bodies is not None:
+        b = margins.bodies
+        bodies = f"{b.value:.1f} {b.module}/{b.other}"
+    angles = []
+    for name in ("edge_range", "clearance"):
+        m = margins.constraint(name)
+        angles.append("" if m is None else f"{rad_to_deg(m.value):.2f} {m.module}")
+    rate = ""
+    r = margins.slg_rate
+    if r is not None and r.limit is not None:
+        rate = f"{rad_to_deg(r.value):.1f}/{rad_to_deg(r.limit):.0f}"
+    return bodies, angles[0], angles[1], rate

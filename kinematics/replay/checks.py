@@ -32,6 +32,7 @@ __all__ = [
     "check_constraints",
     "check_rates",
     "earliest",
+    "with_pending",
 ]
 
 Found = tuple[int, Violation]
@@ -174,7 +175,7 @@ def _port_violation(
     )
 
 
-def _with_pending(topology: Topology, pending: Sequence[tuple[Port, Port]]) -> Topology:
+def with_pending(topology: Topology, pending: Sequence[tuple[Port, Port]]) -> Topology:
     """The topology with the faces about to be mated added as released connections, so
     that the collision model exempts them from each other while they meet."""
     extra = [
@@ -204,7 +205,7 @@ def check_collisions(
     """
     if topology.unlinked_modules:
         return None
-    cfg = Configuration(_with_pending(topology, pending), np.zeros((len(topology.module_ids), 6)))
+    cfg = Configuration(with_pending(topology, pending), np.zeros((len(topology.module_ids), 6)))
     free = collision_free(forward_kinematics(cfg, poses_rad=poses), body=body)
     bad = np.flatnonzero(~free)
     if bad.size == 0:

@@ -92,6 +92,9 @@ class PlanFrames:
         }
         if report is not None:
             out["ok"] = report.ok
+            # margins[k + 1] of step k, margins[0] of the start: one line each
+            margins = [report.start.margins, *(s.margins for s in report.steps)]
+            out["margins"] = [m.summary() if m is not None else "" for m in margins]
             out["events"] = [
                 {"t": v.t_s, "step": i, "text": v.summary(), "module": index.get(v.module or "")}
                 for i, v in _violations(report)

@@ -23,6 +23,7 @@ from typing import Any, Final
 import numpy as np
 
 from kinematics._types import FloatArray
+from kinematics.replay.margins import StepMargins
 from topology.configuration import Topology
 from topology.units import rad_to_deg
 
@@ -130,9 +131,10 @@ class Violation:
 
 @dataclass(frozen=True)
 class CheckResult:
-    """The start or goal check: ok, or the first violation."""
+    """The start or goal check: ok, or the first violation (and the start's margins)."""
 
     violation: Violation | None = None
+    margins: StepMargins | None = None
 
     @property
     def ok(self) -> bool:
@@ -142,6 +144,8 @@ class CheckResult:
         out: dict[str, Any] = {"ok": self.ok}
         if self.violation is not None:
             out["violation"] = self.violation.to_json()
+        if self.margins is not None:
+            out["margins"] = self.margins.to_json()
         return out
 
 
@@ -155,6 +159,8 @@ class StepReport:
     t_end_s: float
     samples: int
     violation: Violation | None = None
+    margins: StepMargins | None = None
+    """How far the step's samples stay from failing (:mod:`kinematics.replay.margins`)."""
 
     @property
     def ok(self) -> bool:
@@ -171,6 +177,8 @@ class StepReport:
         }
         if self.violation is not None:
             out["violation"] = self.violation.to_json()
+        if self.margins is not None:
+            out["margins"] = self.margins.to_json()
         return out
 
 

@@ -54,9 +54,11 @@ from kinematics.replay.checks import (
     check_constraints,
     check_rates,
     earliest,
+    with_pending,
 )
 from kinematics.replay.events import ConnectionEvents
 from kinematics.replay.goal import goal_violation
+from kinematics.replay.margins import StepMargins, step_margins
 from kinematics.replay.report import (
     DEFAULT_TOLERANCES,
     CheckResult,
@@ -151,7 +153,7 @@ def replay(
     unknown = sorted(set(goal_joint_states) - {"*"} - set(goal.module_ids))
     if unknown:
         raise InputError(f"goal_joint_states: the goal has no modules {unknown}")
-    start = CheckResult(sim.check_start())
+    start = CheckResult(*sim.check_start())
     steps = [sim.run_step(i, step) for i, step in enumerate(plan.steps)]
     reached = goal_violation(
         sim.state,
@@ -164,7 +166,7 @@ def replay(
     if reached is not None and steps and steps[-1].ok:
         last = steps[-1]
         steps[-1] = StepReport(
-            last.index, last.kind, last.t_start_s, last.t_end_s, last.samples, reached
+            last.index, last.kind, last.t_start_s, last.t_end_s, last.samples, reached, last.margins
         )
     return ReplayReport(
         start,
@@ -199,7 +201,7 @@ class _Simulator:
         self.trace: list[TraceSegment] = []
 
     # --- the start ---------------------------------------------------------------------
-    def check_start(self) -> Violation | None:
+    def check_start(self) -> tuple[Violation | None, StepMargins]:
         times = np.zeros(1)
         slg = np.asarray(self.state.slg_rad)[None]
         world = forward_kinematics(
@@ -212,9 +214,9 @@ class _Simulator:
         )
         found = None if found is None else (0, found[1])
         self.trace.append(TraceSegment(-1, self.state.topology, times, world.poses_rad, "start"))
-        geo = self._geometry_checks(times, world.poses_rad, slg, pending=())
+        geo, margins = self._geometry_checks(times, world.poses_rad, slg, pending=())
         best = earliest([found, geo])
-        return None if best is None else best[1]
+        return (None if best is None else best[1]), margins
 
     # --- one step ----------------------------------------------------------------------
     def run_step(self, index: int, step: PlanStep) -> StepReport:
@@ -237,7 +239,7 @@ class _Simulator:
             )
         events = ConnectionEvents(index, self.state.topology, step, self.tol)
         t_start = min(self.t_free, t0)
-        motion, samples = self._motion(index, step, t_start, events.pending)
+        motion, samples, margins = self._motion(index, step, t_start, events.pending)
         findings.append(None if motion is None else (0, motion))
         t_end = step.waypoints[-1].t_s
         if step.kind == "transition":
@@ -251,12 +253,13 @@ class _Simulator:
         self.state = events.part_released(self.state, self.geometry)
         self.t_last = t_end
         best = _first_in_time(findings)
-        return StepReport(index, step.kind, t_start, t_end, samples, best)
+        return StepReport(index, step.kind, t_start, t_end, samples, best, margins)
 
     def _motion(
         self, index: int, step: PlanStep, t_start: float, pending: tuple[Any, ...]
-    ) -> tuple[Violation | None, int]:
-        """Move through the step's waypoints; the first violation and the sample count.
+    ) -> tuple[Violation | None, int, StepMargins]:
+        """Move through the step's waypoints; the first violation, the sample count and
+        the margins.
 
         All segments of a step share one topology, so their samples are checked in one
         batch. Order of findings: by segment; within a segment a waypoint whose angles
@@ -288,12 +291,12 @@ class _Simulator:
         self.state = self.state.with_joint_states(all_slg[-1])
         times, poses, slg = (np.concatenate([p[j] for p in parts]) for j in range(3))
         self.trace.append(TraceSegment(index, topo, times, poses))
-        geo = self._geometry_checks(times, poses, slg, pending)
+        geo, margins = self._geometry_checks(times, poses, slg, pending)
         if geo is not None:
             ends = np.cumsum([len(p[0]) for p in parts])
             ranked.append((int(np.searchsorted(ends, geo[0], side="right")), 0, geo[1]))
         best = min(ranked, key=lambda r: (r[0], r[1]), default=None)
-        return (None if best is None else best[2]), len(times)
+        return (None if best is None else best[2]), len(times), margins
 
     def _target(
         self, wp: Waypoint, start: FloatArray
@@ -402,10 +405,10 @@ class _Simulator:
 
     def _geometry_checks(
         self, times: FloatArray, poses: FloatArray, slg: FloatArray, pending: tuple[Any, ...]
-    ) -> Found | None:
+    ) -> tuple[Found | None, StepMargins]:
         topo = self.state.topology
         world = forward_kinematics(topo, poses_rad=poses, geometry=self.geometry, unlinked="nan")
-        return earliest(
+        found = earliest(
             [
                 check_constraints(topo, times, poses, self.limits),
                 check_rates(topo, times, slg, self.motion, self.tol),
@@ -413,6 +416,17 @@ class _Simulator:
                 check_collisions(topo, times, poses, self.body, pending),
             ]
         )
+        margins = step_margins(
+            topo,
+            times,
+            poses,
+            slg,
+            limits=self.limits,
+            motion=self.motion,
+            body=self.body,
+            collision_topology=with_pending(topo, pending),
+        )
+        return found, margins
 
 
 def _first_in_time(findings: list[Found | None]) -> Violation | None:
