@@ -23,6 +23,16 @@ def test_valid_plan_exits_0_with_json_report() -> None:
     assert report["ok"] is True
     assert [s["ok"] for s in report["steps"]] == [True]
     assert all("violation" not in s for s in report["steps"])
+    margins = report["steps"][0]["margins"]
+    bodies = margins["bodies"]
+    assert bodies["gap_mm"] > 0 and {bodies["module"], bodies["other"]} <= {"M_P", "M_R", "M_C"}
+    assert margins["slg_rate"]["peak_deg_s"] <= 1.05 * margins["slg_rate"]["limit_deg_s"]
+    table = run(["replay", str(GOLDEN)])
+    assert table.returncode == 0, table.stderr
+    # the table's margin columns: body gap with its pair, peak rate against the limit
+    gap = f"{bodies['gap_mm']:.1f} {bodies['module']}/{bodies['other']}"
+    assert gap in table.stdout, table.stdout
+    assert f"{margins['slg_rate']['peak_deg_s']:.1f}/12" in table.stdout
 
 
 def test_violated_plan_exits_1_with_the_violation(tmp_path: Path) -> None:

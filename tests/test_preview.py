@@ -123,6 +123,8 @@ def test_preview_of_a_violated_plan_shows_the_violation(tmp_path: Path) -> None:
     html.write_text(render_html(plan_frames(report).to_json(report)), encoding="utf-8")
     dom = _chromium(f"{html.as_uri()}#t=1", tmp_path / "profile", "--dump-dom").stdout.decode()
     assert "replay: violated" in dom and "slg_rate" in dom
+    # the step's margins under the verdict: here the peak SLG rate above its limit
+    assert re.search(r"margins: .*SLG rate \d+\.\d/12 deg/s", dom), dom[-2000:]
     assert 'data-status="drawn"' in dom
     # the module at fault is ringed in red from the violation's time on
     shot = _shot(html, "t=1", tmp_path, "bad")[100:-70]  # below the text

@@ -115,8 +115,13 @@ def test_plan_lifecycle(client: TestClient) -> None:
     assert set(done) >= {"id", "status", "plan", "error", "stats"}
     report = client.get(location + "/replay")
     assert report.status_code == 200 and report.json()["ok"] is True
+    # every step's margins: the nearest bodies (which pair), each constraint, the peak rate
+    margins = [s["margins"] for s in report.json()["steps"]]
+    assert margins and all(set(m) == {"bodies", "base", "constraints", "slg_rate"} for m in margins)
+    assert all(m["constraints"]["edge_range"]["margin_deg"] >= -0.05 for m in margins)
     preview = client.get(location + "/preview")
     assert preview.status_code == 200 and preview.headers["content-type"].startswith("text/html")
+    assert "margins" in preview.text
 
 
 def test_plan_by_stored_configuration_ids(client: TestClient) -> None:

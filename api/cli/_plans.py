@@ -78,13 +78,14 @@ def step_table(plan: PlanDocument, report: ReplayReport, *, title: str = "") -> 
         ("connect", "left"),
         ("release", "left"),
         ("samples", "right"),
-        ("bodies (mm)", "left"),
-        ("edge (deg)", "right"),
-        ("clearance (deg)", "right"),
-        ("SLG rate (deg/s)", "right"),
+        ("gap mm", "left"),
+        ("edge deg", "right"),
+        ("clear deg", "right"),
+        ("rate deg/s", "right"),
         ("replay", "left"),
     ):
-        table.add_column(name, justify=justify)  # type: ignore[arg-type]
+        wrap = name not in ("gap mm", "edge deg", "clear deg", "rate deg/s")
+        table.add_column(name, justify=justify, no_wrap=not wrap)  # type: ignore[arg-type]
     for step, result in zip(plan.steps, report.steps, strict=True):
         moving = sorted({m for w in step.waypoints for m in w.slg_deg})
         verdict = (
@@ -117,7 +118,8 @@ def _margin_cells(margins: StepMargins | None) -> tuple[str, str, str, str]:
     angles = []
     for name in ("edge_range", "clearance"):
         m = margins.constraint(name)
-        angles.append("" if m is None else f"{rad_to_deg(m.value):.2f} {m.module}")
+        # + 0.0: a margin of -0.001 deg reads 0.00, not -0.00
+        angles.append("" if m is None else f"{round(rad_to_deg(m.value), 2) + 0.0:.2f} {m.module}")
     rate = ""
     r = margins.slg_rate
     if r is not None and r.limit is not None:
