@@ -61,7 +61,8 @@ def write_preview(
     html_path.write_text(render_html(data, title=title), encoding="utf-8")
     written = [html_path]
     if png_dir is not None:
-        written += write_png_frames(frames, png_dir, count=png_frames)
+        kinds = tuple(step.kind for step in plan.steps)
+        written += write_png_frames(frames, png_dir, count=png_frames, kinds=kinds)
     return written
 
 
