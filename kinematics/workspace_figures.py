@@ -23,6 +23,7 @@ Panels: (a) WSB over B; (b) WSA over phi_A; (c) WS of C with A and B free;
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final
 
@@ -141,6 +142,7 @@ def figure4_data(
     selected_a_rad: npt.ArrayLike = DEFAULT_SELECTED_A_RAD,
     selected_b_rad: npt.ArrayLike = DEFAULT_SELECTED_B_RAD,
     seed: int = 0,
+    progress: Callable[[str], None] | None = None,
 ) -> Figure4Data:
     """Compute the data of Fig. 4 (a)-(e).
 
@@ -152,6 +154,7 @@ def figure4_data(
         selected_a_rad: (K,) A positions of panels (d) and (e), on A's arc.
         selected_b_rad: (M, 2) B positions (phi, theta) of panel (e).
         seed: seed of the sampled workspaces (panels (c) and (e), first column).
+        progress: told what is being computed, before each part.
 
     Raises:
         InputError: a grid that does not divide 180 deg, a position off its range.
@@ -159,10 +162,18 @@ def figure4_data(
     b_grid, c_grid = SphereGrid(b_resolution_rad), SphereGrid(c_resolution_rad)
     sel_a = np.asarray(selected_a_rad, dtype=np.float64).reshape(-1)
     sel_b = np.asarray(selected_b_rad, dtype=np.float64).reshape(-1, 2)
+    say = progress if progress is not None else (lambda _: None)
+    say("WSA and WSB over A's arc (panels a, b)")
     maps = wsa_wsb(a_grid_rad, b_grid=b_grid, c_grid=c_grid, limits=limits)
+    say("heatmaps of C over B (panel d)")
     heat = pair_workspace("C", sel_a, _grid_centres(b_grid), grid=c_grid, limits=limits)
 
+    total = 1 + len(sel_a) * (1 + len(sel_b))
+    done = [0]
+
     def measure(phi_a: float | None, b: tuple[float, float] | None) -> WorkspaceResult:
+        done[0] += 1
+        say(f"workspace map {done[0]} of {total} (panels c, e)")
         return workspace(
             "C",
             fix_a_rad=phi_a,

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from tests.dask_cluster import dask_cluster
+from tests.tty import run_with_terminal
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -55,8 +56,13 @@ def _folder(tmp: Path) -> Path:
 
 def test_a_folder_of_problems_gives_a_plan_each_and_a_summary(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    done = _modur("batch", str(_folder(tmp_path)), "-o", str(out), "--workers", "1", "--json")
-    assert done.returncode == 0, done.stderr
+    # stderr on a terminal: the progress bar shows there, and --json on stdout stays clean
+    done = run_with_terminal(
+        [*MODUR, "batch", str(_folder(tmp_path)), "-o", str(out), "--workers", "1", "--json"],
+        cwd=ROOT,
+    )
+    assert done.returncode == 0, done.terminal
+    assert "planning" in done.terminal
     summary = json.loads(done.stdout)
     assert [r["name"] for r in summary] == ["paper", "sibling"]
     assert json.loads((out / "summary.json").read_text()) == summary

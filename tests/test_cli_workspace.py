@@ -12,6 +12,7 @@ import matplotlib.image
 import pytest
 
 from api.cli.main import main
+from tests.tty import run_with_terminal
 
 MODUR = [sys.executable, "-m", "api.cli.main", "workspace"]
 
@@ -66,16 +67,11 @@ def test_text_output_and_plot(tmp_path: Path) -> None:
 
 
 def test_figures_writes_five_panels_and_their_data(tmp_path: Path) -> None:
-    out = run(
-        "--figures",
-        str(tmp_path / "fig"),
-        "--resolution",
-        "10",
-        "--sweep-resolution",
-        "10",
-        "--json",
-    )
-    assert out.returncode == 0, out.stderr
+    # stderr on a terminal: the progress shows there, and --json on stdout stays clean
+    args = ["--figures", str(tmp_path / "fig"), "--resolution", "10", "--sweep-resolution", "10"]
+    out = run_with_terminal([*MODUR, *args, "--json"])
+    assert out.returncode == 0, out.terminal
+    assert "Fig. 4" in out.terminal and "workspace map " in out.terminal
     summary = json.loads(out.stdout)
     names = sorted(Path(f).name for f in summary["figures"])
     assert names == [

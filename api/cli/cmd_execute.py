@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from api.cli._common import print_json
+from api.cli.progress import ExecuteStatus, StatusLine
 from hw_bridge.calibration import calibrate, load_calibrations
 from hw_bridge.client import ModuleClient
 from hw_bridge.discovery import open_link
@@ -109,7 +110,15 @@ def run(args: argparse.Namespace) -> int:
             clients = stack.enter_context(_real_clients(plan, ports, args.calibration))
         else:
             clients = stack.enter_context(_sim_clients(plan))
-        executor = PlanExecutor(plan, clients, on_event=_journal_writer(journal))
+        status = stack.enter_context(StatusLine("executing"))  # stderr, only on a terminal
+        shown = ExecuteStatus(status, plan.steps)
+        write = _journal_writer(journal)
+
+        def on_event(entry: JournalEntry) -> None:
+            write(entry)
+            shown.event(entry)
+
+        executor = PlanExecutor(plan, clients, on_event=on_event, on_progress=shown.tick)
         worker_result: list[Any] = []
         worker = threading.Thread(target=lambda: worker_result.append(executor.run()))
         previous = signal.signal(signal.SIGTERM, lambda *_: executor.estop())

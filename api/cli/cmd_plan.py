@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from api.cli.configfile import read_document
+from api.cli.progress import StatusLine, plan_status
 from topology.configuration import Configuration
 from topology.convert import configuration_from_document
 from topology.document import ConfigurationDocument
@@ -134,7 +135,10 @@ def run(args: argparse.Namespace) -> int:
         "goal_joint_states": goal_joints_arg(args.goal_joints),
     }
     options = PlanOptions(**{name: value for name, value in given.items() if value is not None})
-    document = plan_to_goal(start, goal, options)
+    with StatusLine("planning") as status:  # on stderr, only on a terminal
+        document = plan_to_goal(
+            start, goal, options, progress=lambda report: status.update(plan_status(report))
+        )
     text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"
     try:
         Path(args.output).write_text(text, encoding="utf-8")

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from api.cli._common import add_limit_flags, limits_from_args, print_json
+from api.cli.progress import StatusLine
 from api.workspace_report import figure4_json, result_json
 from kinematics.constraints import ConstraintLimits
 from kinematics.workspace import DEFAULT_TOLERANCE, WorkspaceResult, connector_band, workspace
@@ -212,16 +213,19 @@ def _run_figures(args: argparse.Namespace, limits: ConstraintLimits, res_rad: fl
     from api.plots import plot_figure4
     from kinematics.workspace_figures import figure4_data
 
-    data = figure4_data(
-        limits=limits,
-        b_resolution_rad=sweep,
-        c_resolution_rad=sweep,
-        resolution_rad=res_rad,
-        seed=args.seed,
-    )
-    doc = figure4_json(data)
-    files: list[Path] = []
-    _write("--figures", directory, lambda: files.extend(plot_figure4(data, directory)))
+    with StatusLine("Fig. 4") as status:  # on stderr, only on a terminal
+        data = figure4_data(
+            limits=limits,
+            b_resolution_rad=sweep,
+            c_resolution_rad=sweep,
+            resolution_rad=res_rad,
+            seed=args.seed,
+            progress=status.update,
+        )
+        doc = figure4_json(data)
+        files: list[Path] = []
+        status.update("drawing the panels")
+        _write("--figures", directory, lambda: files.extend(plot_figure4(data, directory)))
     data_path = directory / "fig4.json"
     text = json.dumps(doc, allow_nan=False) + "\n"
     _write("--figures", data_path, lambda: data_path.write_text(text, encoding="utf-8"))
