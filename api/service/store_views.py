@@ -64,3 +64,17 @@ class StoreViews(StoreBase):
         """Plans waiting for a planning worker."""
         row = self._conn().execute("SELECT count(*) FROM plans WHERE status = 'queued'")
         return int(row.fetchone()[0])
+
+    def recent(self, table: str, limit: int) -> list[dict[str, object]]:
+        """The newest rows of ``plans`` or ``executions`` first, as the operator page
+        lists them: ids, status, times (and the plan of an execution, the steps), or
+        ``configurations`` (id, canonical key, time)."""
+        cols = {
+            "configurations": "id, key, created_at",
+            "plans": "id, status, created_at, updated_at",
+            "executions": "id, plan_id, status, steps_total, steps_done, created_at, updated_at",
+        }[table]
+        rows = self._conn().execute(
+            f"SELECT {cols} FROM {table} ORDER BY created_at DESC, id DESC LIMIT ?", (limit,)
+        )
+        return [dict(r) for r in rows]

@@ -22,9 +22,9 @@ from kinematics._types import FloatArray
 from kinematics.assembly import forward_kinematics
 from kinematics.constants import TABLE_I, ModuleGeometry
 from kinematics.replay.report import ReplayReport, TraceSegment
-from topology.configuration import Topology
+from topology.configuration import Configuration, Topology
 
-__all__ = ["PlanFrames", "plan_frames"]
+__all__ = ["PlanFrames", "plan_frames", "state_frames"]
 
 
 @dataclass(frozen=True)
@@ -184,4 +184,19 @@ def _frames(
         connectors,
         tuple(topologies),
         tuple(topo_index),
+    )
+
+
+def state_frames(configuration: Configuration, *, geometry: ModuleGeometry = TABLE_I) -> PlanFrames:
+    """One frame of a configuration as it stands (the robot's measured state)."""
+    world = forward_kinematics(configuration, geometry=geometry, unlinked="nan")
+    return PlanFrames(
+        configuration.module_ids,
+        np.zeros(1),
+        (-1,),
+        ("start",),
+        world.centers_mm[None],
+        world.connector_frames[None, ..., :3, 3],
+        (configuration.topology,),
+        (0,),
     )
