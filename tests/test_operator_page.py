@@ -88,6 +88,12 @@ def test_plan_execute_and_emergency_stop_from_the_page(server: str) -> None:
             page.goto(server + "/")
             page.wait_for_selector("body[data-ready=true]")
             assert page.is_visible("#estop")
+            # without the token the service refuses the stop, and the page says so
+            page.click("#estop")
+            page.wait_for_function(
+                "document.getElementById('estop-result').textContent.includes('failed')"
+            )
+            assert "bearer" in page.inner_text("#estop-result").lower()
             page.fill("#token", TOKEN)
             # the robot's modules and their measured angles, drawn in 3-D
             page.wait_for_selector("#robot-modules tbody tr >> nth=2")
@@ -120,21 +126,3 @@ def test_plan_execute_and_emergency_stop_from_the_page(server: str) -> None:
             browser.close()
     execution = httpx.get(server + "/executions", timeout=10).json()[0]
     assert execution["status"] == "aborted" and execution["steps_done"] < execution["steps_total"]
-
-
-def test_the_page_without_the_token_is_refused_by_the_service(server: str) -> None:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        try:
-            page = browser.new_page()
-            page.goto(server + "/")
-            page.wait_for_selector("body[data-ready=true]")
-            page.click("#estop")
-            page.wait_for_function(
-                "document.getElementById('estop-result').textContent.includes('failed')"
-            )
-            assert "bearer" in page.inner_text("#estop-result").lower()
-        finally:
-            browser.close()
