@@ -27,6 +27,7 @@ WAIT_MS = 180_000
 
 pytestmark = [
     pytest.mark.browser,
+    pytest.mark.slow,  # a real browser against a real server: about a minute on 2 cores
     pytest.mark.skipif(CHROMIUM is None, reason="chromium is not on PATH (the system browser)"),
 ]
 
