@@ -20,7 +20,7 @@ import numpy as np
 
 from kinematics._types import FloatArray
 from kinematics.motion import DEFAULT_MOTION, SAMPLE_STEP_RAD, MotionModel
-from planner.space import MotionSpace, closure_errors
+from planner.space import MotionSpace
 from topology.errors import PathPlanningError
 
 __all__ = ["RATE_MARGIN", "VERIFY_STEP_RAD", "densify", "segment_samples", "timed", "verify"]
@@ -87,11 +87,8 @@ def verify(space: MotionSpace, waypoints: FloatArray) -> None:
             raise PathPlanningError(
                 f"sample {bad} of the motion is not valid: {space.first_problem(samples[bad])}"
             )
-    if space.model.off_tree:
-        _, conn_T = space.model.frames(space.poses(samples[-1]))
-        err = closure_errors(space.model, conn_T)
-        if np.any(err[:, 0] > 1e-3) or np.any(err[:, 1:] > 1e-5):
-            raise PathPlanningError("a loop opens during the motion")
+    if space.opens_loop(space.poses(samples[-1])):
+        raise PathPlanningError("a loop opens during the motion")
 
 
 def timed(

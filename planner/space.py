@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Final
 
 import numpy as np
@@ -237,9 +238,24 @@ class MotionSpace:
             return f"module {ids[self.moving[int(np.argmin(ok))]]!r} breaks a constraint"
         if not self.is_valid(q):
             return "bodies collide or come too near"
-        if self.model.off_tree:
-            _, conn_T = self.model.frames(poses)
-            err = closure_errors(self.model, conn_T)
-            if np.any(err[:, 0] > 1e-3) or np.any(err[:, 1:] > 1e-5):
-                return "a loop opens"
+        if self.opens_loop(poses):
+            return "a loop opens"
         return None
+
+    def opens_loop(self, poses: Poses) -> bool:
+        """Whether a loop's closure error at the joint state (N, 5) exceeds the start's.
+
+        Against the start's own error: a measured state closes its loops only within the
+        sensors' accuracy, and a motion must not open them further (1e-3 mm, 1e-5 rad).
+        """
+        if not self.model.off_tree:
+            return False
+        _, conn_T = self.model.frames(poses)
+        err = closure_errors(self.model, conn_T) - self._closure_start
+        return bool(np.any(err[:, 0] > 1e-3) or np.any(err[:, 1:] > 1e-5))
+
+    @cached_property
+    def _closure_start(self) -> FloatArray:
+        """The loops' closure errors in the start state (K, 3)."""
+        _, conn_T = self.model.frames(self.base_poses)
+        return closure_errors(self.model, conn_T)

@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from kinematics.replay import replay
 from planner import ALL_MODULES, PlanOptions, plan
+from planner.assembly import AssemblyModel
 from planner.context import PlanSettings
 from tests.plan_checks import check_plan, world
 from tests.planner_problems import chain, paper_goal, paper_start, renamed
@@ -154,3 +156,20 @@ def test_progress_is_reported() -> None:
 def test_bad_options_are_input_errors(field: str, value: object) -> None:
     with pytest.raises(InputError, match=field):
         PlanOptions(**{field: value})
+
+
+def test_a_measured_start_whose_loop_closes_within_the_sensors_accuracy_is_planned() -> None:
+    # the robot's own reading of the paper's start: every pose parameter within
+    # +-0.2 deg of the file's (the six SLG angles of each module still form a shape),
+    # so the loop through the two docks closes only within that accuracy; the motion
+    # must not open it further
+    start = paper_start()
+    model = AssemblyModel.of(start.topology)
+    poses = model.poses_of(start)[0]
+    rng = np.random.default_rng(1)
+    noise = np.radians(rng.uniform(-0.2, 0.2, np.shape(poses)))
+    measured = start.with_joint_states(model.slg_of(poses + noise))
+    doc = plan(measured, paper_goal(), PlanOptions(seed=0))
+    assert [s.kind for s in doc.steps] == ["transition"]
+    report = replay(doc)
+    assert report.ok, [s.violation for s in report.steps if not s.ok] or report.goal
