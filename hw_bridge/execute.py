@@ -46,6 +46,7 @@ from .connectors import ConnectorTimes, run_connector_sequence
 from .control import StopRequested, read_all
 from .hapid import DEFAULT_HAPID, HapidSettings, local_input_for, slgs_of_connector
 from .plan_input import ExecutablePlan
+from .samples import ExecutionSample, ScheduledSegment, StateSample, StepSchedule
 from .stream import DEFAULT_STREAM, ModuleStream, StreamSettings, stream_motion
 from .transport import Clock, RealClock
 
@@ -130,6 +131,8 @@ class PlanExecutor:
         clock: real time, or a virtual clock for in-process simulation.
         on_event: called with every journal entry as it is made.
         on_progress: called every control tick with ``(step, waypoint, of)``.
+        on_sample: called with each step's setpoint schedule and every poll's readings
+            (:mod:`hw_bridge.samples`); it should only queue them.
     """
 
     def __init__(
@@ -141,6 +144,7 @@ class PlanExecutor:
         settings: ExecutionSettings | None = None,
         on_event: Callable[[JournalEntry], None] | None = None,
         on_progress: Callable[[int, int, int], None] | None = None,
+        on_sample: Callable[[ExecutionSample], None] | None = None,
     ) -> None:
         missing = [mid for mid in plan.module_ids if mid not in clients]
         if missing:
@@ -151,6 +155,7 @@ class PlanExecutor:
         self.settings = settings or ExecutionSettings()
         self.on_event = on_event
         self.on_progress = on_progress
+        self.on_sample = on_sample
         self.status = ExecutionStatus.QUEUED
         self.journal: list[JournalEntry] = []
         self.steps_done = 0
@@ -301,9 +306,14 @@ class PlanExecutor:
             if connector is None:
                 self._last[mid].require_sensors(range(6))
 
+        if self.on_sample is not None:
+            self.on_sample(self._schedule(i, streams))
+
         def tick(readings: dict[str, Reading]) -> None:
             waypoint = min((st.waypoint for st in streams.values()), default=0)
             self._tick(readings, step=i, waypoint=waypoint, of=n)
+            if self.on_sample is not None:
+                self.on_sample(StateSample(self.clock.now() - self._t0, i, readings))
 
         stream_motion(
             self.clients,
@@ -356,6 +366,18 @@ class PlanExecutor:
         self._last = readings
         if self.on_progress is not None:
             self.on_progress(step, waypoint, of)
+
+    def _schedule(self, i: int, streams: Mapping[str, ModuleStream]) -> StepSchedule:
+        t0 = self._t0
+        return StepSchedule(
+            i,
+            {
+                mid: tuple(ScheduledSegment(a - t0, b - t0, x, w) for a, b, x, w in st.schedule())
+                for mid, st in streams.items()
+            },
+            {mid: tuple(st.goals_rad) for mid, st in streams.items()},
+            {mid: st.driven for mid, st in streams.items()},
+        )
 
     @staticmethod
     def _moving(step: PlanStep) -> set[str]:

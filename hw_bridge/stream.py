@@ -141,6 +141,11 @@ class ModuleStream:
     def module_id(self) -> str:
         return self.client.module_id
 
+    def schedule(self) -> tuple[tuple[float, float, FloatArray, int], ...]:
+        """The planned windows ``(t0_s, t1_s, target_rad, waypoint)`` in host time
+        (before holds at the goal and before skipping windows a stall made late)."""
+        return tuple((s.t0_s, s.t1_s, s.target_rad, s.waypoint) for s in self._segments)
+
     def due(self, now_s: float) -> list[tuple[float, float, FloatArray]]:
         """The (t0, t1, target) windows to send now, in order; holds at the goal after
         the schedule until the deadline. Windows already past are skipped, a window

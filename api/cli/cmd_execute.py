@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from api.cli._common import print_json
+from api.recording import ExecutionRecorder
 from hw_bridge.calibration import calibrate, load_calibrations
 from hw_bridge.client import ModuleClient
 from hw_bridge.discovery import open_link
@@ -36,6 +37,12 @@ def register(sub: Any) -> None:
     p.add_argument("--ports", help="module=PORT,... (default: simulated modules)")
     p.add_argument("--calibration", type=Path, help="calibration file of the real modules")
     p.add_argument("--journal", type=Path, help="append every journal entry here (JSON lines)")
+    p.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.mcap",
+        help="record the execution as an MCAP file (opens in Foxglove; docs/recordings.md)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -91,8 +98,10 @@ def _sim_clients(plan: ExecutablePlan) -> Iterator[dict[str, ModuleClient]]:
         server.stop()
 
 
-def _journal_writer(stream: IO[str] | None) -> Any:
+def _journal_writer(stream: IO[str] | None, recorder: ExecutionRecorder | None) -> Any:
     def write(entry: JournalEntry) -> None:
+        if recorder is not None:
+            recorder.on_event(entry)
         if stream is not None:
             stream.write(json.dumps(entry.to_json()) + "\n")
             stream.flush()
@@ -100,16 +109,40 @@ def _journal_writer(stream: IO[str] | None) -> Any:
     return write
 
 
+def _recorder(plan: ExecutablePlan, path: Path | None, source: Path) -> ExecutionRecorder | None:
+    if path is None:
+        return None
+    if path.suffix != ".mcap":
+        raise InputError(f"--record: {path} must end in .mcap")
+    try:
+        return ExecutionRecorder(plan, path, metadata={"plan": source.name})
+    except OSError as exc:
+        raise InputError(f"--record: {exc}") from exc
+
+
+def _close_recording(recorder: ExecutionRecorder) -> None:
+    if recorder.close() is None:
+        print(f"warning: the recording was not written: {recorder.error}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan)
     ports = parse_ports(args.ports) if args.ports else plan.addresses()
+    recorder = _recorder(plan, args.record, args.plan)
     with ExitStack() as stack:
+        if recorder is not None:
+            stack.callback(_close_recording, recorder)
         journal = stack.enter_context(args.journal.open("a")) if args.journal else None
         if ports:
             clients = stack.enter_context(_real_clients(plan, ports, args.calibration))
         else:
             clients = stack.enter_context(_sim_clients(plan))
-        executor = PlanExecutor(plan, clients, on_event=_journal_writer(journal))
+        executor = PlanExecutor(
+            plan,
+            clients,
+            on_event=_journal_writer(journal, recorder),
+            on_sample=None if recorder is None else recorder.on_sample,
+        )
         worker_result: list[Any] = []
         worker = threading.Thread(target=lambda: worker_result.append(executor.run()))
         previous = signal.signal(signal.SIGTERM, lambda *_: executor.estop())
