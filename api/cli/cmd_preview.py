@@ -37,6 +37,12 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "--fps", type=float, default=20.0, help="animation frames per second (default 20)"
     )
+    parser.add_argument(
+        "--mcap",
+        metavar="FILE.mcap",
+        help="also write the plan as an MCAP recording (the topics of an execution's; "
+        "docs/recordings.md)",
+    )
     add_replay_flags(parser)
     parser.set_defaults(func=run)
 
@@ -65,6 +71,17 @@ def write_preview(
     return written
 
 
+def _export_mcap(plan: PlanDocument, report: ReplayReport, path: Path, fps: float) -> Path:
+    from api.recording.plan_export import export_plan
+
+    if path.suffix != ".mcap":
+        raise InputError(f"--mcap: {path} must end in .mcap")
+    try:
+        return export_plan(plan, report, path, fps=fps)
+    except OSError as exc:
+        raise InputError(f"--mcap: cannot write {path}: {exc}") from exc
+
+
 def run(args: argparse.Namespace) -> int:
     plan = read_plan(args.plan)
     report = replay_from_args(plan, args)
@@ -81,10 +98,15 @@ def run(args: argparse.Namespace) -> int:
         )
     except OSError as exc:
         raise InputError(f"cannot write the preview: {exc}") from exc
+    if args.mcap:
+        written.append(_export_mcap(plan, report, Path(args.mcap), args.fps))
     out = console()
     print_report(out, plan, report, title=f"plan {args.plan}")
     verdict = "[green]valid[/green]" if report.ok else "[red]violated[/red]"
     out.print(f"plan {verdict}; preview: {written[0]}", soft_wrap=True)
-    if len(written) > 1:
-        out.print(f"{len(written) - 1} PNG frames in {args.png}", soft_wrap=True)
+    pngs = [p for p in written[1:] if p.suffix == ".png"]
+    if pngs:
+        out.print(f"{len(pngs)} PNG frames in {args.png}", soft_wrap=True)
+    if args.mcap:
+        out.print(f"recording: {written[-1]}", soft_wrap=True)
     return 0 if report.ok else 1

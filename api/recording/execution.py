@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from foxglove.messages import LogLevel
 
-from api.recording.scene import lock_states
+from api.recording.scene import Geometry, lock_states
 from api.recording.writer import McapRecording
 from hw_bridge.client import Reading
 from hw_bridge.codes import ConnectorPhase, Fault
@@ -304,4 +304,5 @@ class ExecutionRecorder:
         config = self._configuration
         slg = np.array([self._measured[mid] for mid in config.module_ids])
         world = forward_kinematics(config.topology, slg_rad=slg, unlinked="nan")
-        self._file.pose(self._ns(t_s), world, lock_states(config.topology, self._moving))
+        locks = lock_states(config.topology, self._moving)
+        self._file.pose(self._ns(t_s), Geometry.of(world), locks)

@@ -11,7 +11,8 @@ topic                              schema                       what
 ``/modules/{id}/commanded``        ``modur.SlgAnglesDeg`` (JSON)  the setpoint tracked
 ``/modules/{id}/planned``          ``modur.SlgAnglesDeg`` (JSON)  the plan's angles
 ``/modules/{id}/relays``           ``modur.ModuleRelays`` (JSON)  motors on, connector phases
-``/journal``                       ``foxglove.Log``              every journal entry
+``/journal``                       ``foxglove.Log``              journal entries, notes
+``/journal/entries``               ``modur.JournalEntry`` (JSON)  the same entries, as data
 ``/faults``                        ``foxglove.Log``              latched faults, errors
 =================================  ===========================  =========================
 
@@ -33,14 +34,14 @@ import numpy as np
 from foxglove.channels import FrameTransformsChannel, LogChannel, SceneUpdateChannel
 from foxglove.messages import Log, LogLevel
 
-from api.recording.scene import LockState, scene_update, timestamp, transforms
-from kinematics.assembly import AssemblyPose
+from api.recording.scene import Geometry, LockState, scene_update, timestamp, transforms
 from kinematics.constants import SLG_NAMES
 from topology.parts import Port
 
 __all__ = [
     "ANGLE_KINDS",
     "ANGLE_SCHEMA",
+    "ENTRIES_TOPIC",
     "FAULTS_TOPIC",
     "JOURNAL_TOPIC",
     "METADATA_NAME",
@@ -55,6 +56,7 @@ __all__ = [
 TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
 JOURNAL_TOPIC = "/journal"
+ENTRIES_TOPIC = "/journal/entries"
 FAULTS_TOPIC = "/faults"
 METADATA_NAME = "modur"
 ANGLE_KINDS = ("measured", "commanded", "planned")
@@ -69,6 +71,19 @@ ANGLE_SCHEMA: dict[str, Any] = {
         **{name: _NUMBER_OR_NULL for name in SLG_NAMES},
     },
     "required": ["step", *SLG_NAMES],
+}
+ENTRY_SCHEMA: dict[str, Any] = {
+    "title": "modur.JournalEntry",
+    "description": "One entry of the execution's journal (docs/protocol.md), as the "
+    "service's GET /executions/{id} shows it",
+    "type": "object",
+    "properties": {
+        "index": {"type": "integer"},
+        "t_s": {"type": "number"},
+        "event": {"type": "string"},
+        "step": {"type": ["integer", "null"]},
+    },
+    "required": ["index", "t_s", "event"],
 }
 RELAYS_SCHEMA: dict[str, Any] = {
     "title": "modur.ModuleRelays",
@@ -166,7 +181,7 @@ class McapRecording:
         self._channel(topic, RELAYS_SCHEMA).log(message, log_time=t_ns)
         self._count(topic)
 
-    def pose(self, t_ns: int, world: AssemblyPose, locks: Mapping[Port, LockState]) -> None:
+    def pose(self, t_ns: int, world: Geometry, locks: Mapping[Port, LockState]) -> None:
         """Frames and scene of one assembly pose."""
         self._tf.log(transforms(t_ns, world), log_time=t_ns)
         self._scene.log(scene_update(t_ns, world, locks), log_time=t_ns)
@@ -196,6 +211,8 @@ class McapRecording:
         level = LogLevel.Error if error else LogLevel.Info
         text = json.dumps(dict(entry), separators=(",", ":"), default=str)
         self.log(t_ns, event, text, level=level)
+        self._channel(ENTRIES_TOPIC, ENTRY_SCHEMA).log(json.loads(text), log_time=t_ns)
+        self._count(ENTRIES_TOPIC)
         if error:
             self.log(t_ns, event, str(error), level=LogLevel.Error, faults=True)
 

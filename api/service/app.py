@@ -177,6 +177,7 @@ def _start_parts(
         robot,
         start_tolerance_deg=settings.start_tolerance_deg,
         example_start=example,
+        recordings=settings.db_path.with_name(settings.db_path.stem + "-recordings"),
     )
     interrupted = manager.recover()
     if interrupted:

@@ -73,6 +73,7 @@ def serve_bridge(conn: Connection, spec: BridgeSpec) -> None:
                     args[0],
                     on_step=lambda entry: send(req, "event", entry),
                     should_abort=abort.is_set,
+                    record_to=args[1] if len(args) > 1 else None,
                 )
                 aborts.pop(req, None)
             send(req, "ok", value)
@@ -210,10 +211,12 @@ class BridgeProcess:
         *,
         on_step: Callable[[dict[str, Any]], None],
         should_abort: Callable[[], bool],
+        record_to: str | None = None,
     ) -> ExecutionOutcome:
         """As :meth:`~api.service.bridge_robot.BridgeRobot.execute`; the journal
-        entries arrive as they are made."""
-        req, box = self._request("execute", plan)
+        entries arrive as they are made (the recording is written by the bridge's
+        process, where the readings are)."""
+        req, box = self._request("execute", plan, record_to)
         aborted = False
         while True:
             try:

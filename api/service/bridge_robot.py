@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from api.recording import ExecutionRecorder
 from api.service.core import example_start
 from api.service.robot import (
     ExecutionOutcome,
@@ -36,7 +37,7 @@ from hw_bridge.client import ModuleClient, Reading
 from hw_bridge.codes import SensorStatus
 from hw_bridge.discovery import open_link
 from hw_bridge.execute import ExecutionSettings, JournalEntry, PlanExecutor
-from hw_bridge.plan_input import parse_plan
+from hw_bridge.plan_input import ExecutablePlan, parse_plan
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from hw_bridge.sim.server import SimServer
 from topology.errors import BridgeError, ModurError
@@ -158,17 +159,28 @@ class BridgeRobot:
         *,
         on_step: Callable[[dict[str, Any]], None],
         should_abort: Callable[[], bool],
+        record_to: str | None = None,
     ) -> ExecutionOutcome:
-        """Run ``plan`` with the bridge's executor; every journal entry goes to ``on_step``."""
+        """Run ``plan`` with the bridge's executor; every journal entry goes to
+        ``on_step``; with ``record_to`` a recorder writes the MCAP file there."""
         executable = parse_plan(plan, source="plan")
         clients = {m: self._clients[m] for m in executable.module_ids}
+        recorder = _recorder(executable, record_to)
 
         def on_event(entry: JournalEntry) -> None:
+            if recorder is not None:
+                recorder.on_event(entry)
             data = entry.to_json()
             self._remember(data)
             on_step(data)
 
-        executor = PlanExecutor(executable, clients, settings=self._settings, on_event=on_event)
+        executor = PlanExecutor(
+            executable,
+            clients,
+            settings=self._settings,
+            on_event=on_event,
+            on_sample=None if recorder is None else recorder.on_sample,
+        )
         with self._io:  # no read is in flight on these links from here on
             for client in clients.values():
                 client.clear_faults()  # a previous emergency stop or dead-man trip
@@ -189,6 +201,8 @@ class BridgeRobot:
             with self._lock:
                 for module_id in clients:
                     self._running.pop(module_id, None)
+            if recorder is not None and recorder.close() is None:
+                _log.warning("the recording %s was not written: %s", record_to, recorder.error)
         status: OutcomeStatus = "failed"  # queued or running: not expected after run()
         if result.status.value in ("succeeded", "failed", "aborted", "interrupted"):
             status = result.status.value  # type: ignore[assignment]
@@ -258,6 +272,18 @@ class BridgeRobot:
                 client.link.close()
         if self._server is not None:
             self._server.stop()
+
+
+def _recorder(plan: ExecutablePlan, path: str | None) -> ExecutionRecorder | None:
+    """A recorder into ``path``, or None (none asked for, or the file cannot be made:
+    the execution runs all the same)."""
+    if path is None:
+        return None
+    try:
+        return ExecutionRecorder(plan, path)
+    except OSError as exc:
+        _log.warning("no recording: %s", exc)
+        return None
 
 
 # ------------------------------------------------------------------ building

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 from api.service import core
@@ -69,8 +70,10 @@ class ExecutionManager:
         *,
         start_tolerance_deg: float,
         example_start: dict[str, Any] | None = None,
+        recordings: Path | None = None,
     ) -> None:
         self._store, self._hub, self._robot = store, hub, robot
+        self._recordings = recordings  # a folder: one MCAP file per execution
         self._example_start = example_start
         self._tolerance = start_tolerance_deg
         self._lock = threading.Lock()
@@ -242,7 +245,9 @@ class ExecutionManager:
                 self._follow_robot(entry)
                 self._hub.notify(topic)
 
-            outcome = self._robot.execute(plan, on_step=on_step, should_abort=abort.is_set)
+            outcome = self._robot.execute(
+                plan, on_step=on_step, should_abort=abort.is_set, **self._record_to(execution_id)
+            )
             status: str = outcome.status
             error = outcome.error
             if status == "aborted" and self._stopping:
@@ -290,6 +295,23 @@ class ExecutionManager:
             config = self._store.robot_value(ROBOT_CONFIGURATION)
             if config is not None:
                 self._set_robot_value(ROBOT_CONFIGURATION, core.apply_changes(config, [entry]))
+
+    def recording_path(self, execution_id: str) -> Path | None:
+        """Where the execution's recording is (or will be) kept; None: not recorded."""
+        if self._recordings is None:
+            return None
+        return self._recordings / f"{execution_id}.mcap"
+
+    def _record_to(self, execution_id: str) -> dict[str, str]:
+        path = self.recording_path(execution_id)
+        if path is None:
+            return {}
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            _log.warning("no recording of %s: %s", execution_id, exc)
+            return {}
+        return {"record_to": str(path)}
 
     # ---------------------------------------------------------------- abort
     def abort(self, execution_id: str) -> str:

@@ -55,10 +55,12 @@ class RobotBackend(Protocol):
         *,
         on_step: Callable[[dict[str, Any]], None],
         should_abort: Callable[[], bool],
+        record_to: str | None = None,
     ) -> ExecutionOutcome:
         """Run ``plan`` to its end (blocking), calling ``on_step`` with each confirmed
         step's journal entry (``"step"``: its index, plus what the bridge records) and
-        stopping every motor soon after ``should_abort`` turns true."""
+        stopping every motor soon after ``should_abort`` turns true; with ``record_to``
+        the execution is recorded into that MCAP file (:mod:`api.recording`)."""
 
     def estop(self) -> dict[str, str | None]:
         """Every relay of every module off now; module id -> ``None`` or why it failed."""

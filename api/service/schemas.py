@@ -213,6 +213,10 @@ class ExecutionPublic(BaseModel):
     abort_requested: bool
     created_at: float
     updated_at: float
+    links: dict[str, str] = Field(
+        default_factory=dict,
+        description="the execution's recording (MCAP) and report, once it has ended",
+    )
 
 
 class StopPublic(BaseModel):

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 from api.service.store_base import StoreBase, dumps
 
-__all__ = ["StoreViews"]
+__all__ = ["StoreViews", "execution_links"]
+
+
+def execution_links(execution_id: str) -> dict[str, str]:
+    """Where an execution's recording and report are served (404 while there is none)."""
+    base = f"/executions/{execution_id}"
+    return {"recording": f"{base}/recording", "report": f"{base}/report"}
 
 
 class StoreViews(StoreBase):
@@ -52,6 +58,7 @@ class StoreViews(StoreBase):
                 "abort_requested": bool(row["abort_requested"]),
                 "created_at": row["created_at"],
                 "updated_at": row["updated_at"],
+                "links": execution_links(row["id"]),
             }
         )[:-1]
         body = (
