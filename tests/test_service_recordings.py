@@ -50,6 +50,20 @@ def test_an_execution_has_a_recording_and_a_report(client: TestClient, tmp_path:
     assert rec.topics["/modules/M_C/measured"][1] > 5
     assert rec.topics["/tf"][1] > 0 and rec.topics["/scene"][1] > 0
 
+    r = client.get(links["report"])
+    assert r.status_code == 200, r.text
+    report = r.json()
+    assert report["status"] == "succeeded" and set(report["modules"]) == {"M_P", "M_R", "M_C"}
+    assert report["phases_s"]["motion"] > 0
+    # M_C is the module the plan moves: tracked within 3 deg (the goal tolerance is 0.4)
+    assert report["modules"]["M_C"]["AB"]["samples"] > 0
+    assert all(c["peak_deg"] < 3.0 for c in report["modules"]["M_C"].values())
+    png = client.get(report["links"]["figures"]["M_C"])
+    assert png.status_code == 200 and png.headers["content-type"] == "image/png"
+    assert png.content.startswith(b"\x89PNG")
+    assert client.get(report["links"]["markdown"]).text.startswith("# Execution report")
+    assert client.get(links["report"] + "/other.png").status_code == 404
+
     r = client.get("/executions/nope/recording")
     assert r.status_code == 404
     assert r.headers["content-type"].startswith("application/problem+json")

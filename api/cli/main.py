@@ -31,6 +31,7 @@ def _command_modules() -> list[ModuleType]:
         cmd_pose,
         cmd_preview,
         cmd_replay,
+        cmd_report,
         cmd_serve,
         cmd_topology,
         cmd_validate,
@@ -51,6 +52,7 @@ def _command_modules() -> list[ModuleType]:
         cmd_demo,
         cmd_hw,
         cmd_execute,
+        cmd_report,
         cmd_experiment,
         cmd_serve,
     ]

@@ -74,7 +74,10 @@ def read_recording(path: Path | str) -> Recording:
                 raise InputError(f"{path}: an MCAP file without a summary (not finished?)")
             counts = summary.statistics.channel_message_counts
             topics = {
-                c.topic: (summary.schemas[c.schema_id].name if c.schema_id else "", counts.get(i, 0))
+                c.topic: (
+                    summary.schemas[c.schema_id].name if c.schema_id else "",
+                    counts.get(i, 0),
+                )
                 for i, c in summary.channels.items()
             }
             metadata: dict[str, str] = {}
@@ -104,7 +107,10 @@ def read_recording(path: Path | str) -> Recording:
         out.angles.setdefault(mid, {})[kind] = AngleSeries(
             np.array([(t - t0) / 1e9 for t, _ in samples]),
             np.array(
-                [[np.nan if d.get(n) is None else float(d[n]) for n in SLG_NAMES] for _, d in samples]
+                [
+                    [np.nan if d.get(n) is None else float(d[n]) for n in SLG_NAMES]
+                    for _, d in samples
+                ]
             ).reshape(-1, 6),
             np.array([int(d.get("step", -1)) for _, d in samples], dtype=np.int64),
         )

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Response, status
-from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
+from fastapi.responses import JSONResponse, StreamingResponse
 
 from api.service.context import EMPTY_BODY, Authorized, NoBody, Service, ServiceDep
 from api.service.events import final_status, sse_stream
@@ -71,44 +70,6 @@ async def get_execution(execution_id: str, service: ServiceDep) -> Response:
         if status_now in EXECUTION_TERMINAL:
             service.finished_executions.put(execution_id, body)
     return Response(body, media_type="application/json")
-
-
-def recording_file(service: Service, execution_id: str) -> Path:
-    """The finished recording of an execution that has ended.
-
-    Raises:
-        ApiProblem: no such execution, not ended yet, or not recorded (404).
-    """
-    row = _row(service, execution_id)
-    path = service.executions.recording_path(execution_id)
-    if row["status"] not in EXECUTION_TERMINAL:
-        raise ApiProblem(
-            "not_found",
-            f"execution {execution_id} is {row['status']}: its recording is written when it ends",
-            status=404,
-        )
-    if path is None or not path.is_file():
-        raise ApiProblem("not_found", f"execution {execution_id} has no recording", status=404)
-    return path
-
-
-@router.get(
-    "/executions/{execution_id}/recording",
-    response_class=FileResponse,
-    responses={
-        200: {
-            "content": {"application/octet-stream": {}},
-            "description": "the execution as an MCAP file (docs/recordings.md)",
-        },
-        404: {"description": "no such execution, not ended yet, or not recorded"},
-    },
-)
-def get_recording(execution_id: str, service: ServiceDep) -> FileResponse:
-    """The execution's recording: an MCAP file that opens in Foxglove."""
-    path = recording_file(service, execution_id)
-    return FileResponse(
-        path, media_type="application/octet-stream", filename=f"modur-{execution_id}.mcap"
-    )
 
 
 @router.post(
