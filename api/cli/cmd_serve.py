@@ -66,6 +66,13 @@ def register(sub: Any) -> None:
         metavar="S",
         help="a plan request's time limit when it names none (default: the planner's, 60)",
     )
+    p.add_argument(
+        "--foxglove-port",
+        type=int,
+        metavar="P",
+        help="serve every execution's recording live to Foxglove (WebSocket) on this port; "
+        "loopback only unless a token is set (docs/recordings.md)",
+    )
     p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
     p.set_defaults(func=run)
 
@@ -113,6 +120,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         **({} if args.time_limit is None else {"default_time_limit_s": args.time_limit}),
         max_time_limit_s=max(3600.0, args.time_limit or 0.0),
         allowed_hosts=tuple(args.allowed_host),
+        foxglove_port=args.foxglove_port,
     ).check()
 
 
@@ -144,6 +152,9 @@ def _announce(server: Any, app: Any, url: str, settings: Any) -> None:
     print(f"  database {settings.db_path.resolve()}; modules ({kind}): {modules or 'none'}")
     if settings.token is None:
         print("  no token: execution, abort and estop are open to anyone on this machine")
+    if settings.foxglove_port is not None:
+        host = settings.host if settings.token else "127.0.0.1"
+        print(f"  Foxglove live view: ws://{host}:{settings.foxglove_port}")
     sys.stdout.flush()
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from foxglove.messages import LogLevel
 
 from api.recording.scene import Geometry, lock_states
-from api.recording.writer import McapRecording
+from api.recording.writer import ChannelSet, McapRecording
 from hw_bridge.client import Reading
 from hw_bridge.codes import ConnectorPhase, Fault
 from hw_bridge.execute import JournalEntry
@@ -105,6 +105,7 @@ class ExecutionRecorder:
         path: the file; written as ``path.part`` and renamed by :meth:`close`.
         pose_period_s: shortest execution time between two frames/scene messages.
         metadata: extra key/values for the file's ``modur`` metadata record.
+        live: the channels of a live view (:mod:`api.recording.live`) to write to too.
 
     Raises:
         OSError: the file cannot be created.
@@ -117,6 +118,7 @@ class ExecutionRecorder:
         *,
         pose_period_s: float = 0.1,
         metadata: Mapping[str, str] | None = None,
+        live: ChannelSet | None = None,
     ) -> None:
         self.plan = plan
         self.pose_period_s = pose_period_s
@@ -130,6 +132,7 @@ class ExecutionRecorder:
                 "steps": str(len(plan.steps)),
                 **(metadata or {}),
             },
+            live=live,
         )
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._step = -1

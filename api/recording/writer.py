@@ -48,6 +48,7 @@ __all__ = [
     "RELAYS_SCHEMA",
     "SCENE_TOPIC",
     "TF_TOPIC",
+    "ChannelSet",
     "McapRecording",
     "angle_topic",
     "relays_topic",
@@ -115,52 +116,78 @@ def _degrees(slg_rad: np.ndarray) -> dict[str, float | None]:
     }
 
 
+class ChannelSet:
+    """The recording's channels on one Foxglove context, made when first used."""
+
+    def __init__(self, context: foxglove.Context) -> None:
+        self.context = context
+        self._typed: dict[str, Any] = {}
+        self._json: dict[str, foxglove.Channel] = {}
+
+    def typed(self, topic: str) -> Any:
+        """The Foxglove-schema channel of ``topic`` (``/tf``, ``/scene`` or a log)."""
+        channel = self._typed.get(topic)
+        if channel is None:
+            kind = {TF_TOPIC: FrameTransformsChannel, SCENE_TOPIC: SceneUpdateChannel}
+            channel = kind.get(topic, LogChannel)(topic, context=self.context)
+            self._typed[topic] = channel
+        return channel
+
+    def json(self, topic: str, schema: dict[str, Any]) -> foxglove.Channel:
+        channel = self._json.get(topic)
+        if channel is None:
+            channel = foxglove.Channel(topic, schema=schema, context=self.context)
+            self._json[topic] = channel
+        return channel
+
+    def close(self) -> None:
+        for channel in [*self._json.values(), *self._typed.values()]:
+            channel.close()
+
+
 class McapRecording:
     """An MCAP file being written; :meth:`close` finishes it under its name.
 
     Every ``t_ns`` is the message's log time (and the time stamp inside it), in
-    nanoseconds since the Unix epoch.
+    nanoseconds since the Unix epoch. With ``live`` (the channels of a live view,
+    :mod:`api.recording.live`) every message also goes there.
 
     Raises:
         OSError: the file cannot be created.
     """
 
-    def __init__(self, path: Path | str, *, metadata: Mapping[str, str]) -> None:
+    def __init__(
+        self, path: Path | str, *, metadata: Mapping[str, str], live: ChannelSet | None = None
+    ) -> None:
         self.path = Path(path)
         self._part = self.path.with_name(self.path.name + ".part")
-        self._context = foxglove.Context()
+        context = foxglove.Context()
         try:
             self._writer = foxglove.open_mcap(
-                str(self._part), allow_overwrite=True, context=self._context
+                str(self._part), allow_overwrite=True, context=context
             )
         except Exception as exc:  # the SDK raises its own error types for I/O
             raise OSError(f"cannot create {self._part}: {exc}") from exc
         self._writer.write_metadata(METADATA_NAME, dict(metadata))
-        self._tf = FrameTransformsChannel(TF_TOPIC, context=self._context)
-        self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
-        self._logs = {
-            topic: LogChannel(topic, context=self._context)
-            for topic in (JOURNAL_TOPIC, FAULTS_TOPIC)
-        }
-        self._json: dict[str, foxglove.Channel] = {}
+        self._own = ChannelSet(context)
+        self._sets = [self._own] if live is None else [self._own, live]
         self.counts: dict[str, int] = {}
 
-    def _channel(self, topic: str, schema: dict[str, Any]) -> foxglove.Channel:
-        channel = self._json.get(topic)
-        if channel is None:
-            channel = foxglove.Channel(topic, schema=schema, context=self._context)
-            self._json[topic] = channel
-        return channel
+    def _json(self, t_ns: int, topic: str, schema: dict[str, Any], message: Any) -> None:
+        for channels in self._sets:
+            channels.json(topic, schema).log(message, log_time=t_ns)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
 
-    def _count(self, topic: str) -> None:
+    def _typed(self, t_ns: int, topic: str, message: Any) -> None:
+        for channels in self._sets:
+            channels.typed(topic).log(message, log_time=t_ns)
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     # ------------------------------------------------------------ messages
     def angles(self, t_ns: int, module_id: str, kind: str, step: int, slg_rad: np.ndarray) -> None:
         """Six angles of ``module_id`` on its ``measured``/``commanded``/``planned`` topic."""
-        topic = angle_topic(module_id, kind)
-        self._channel(topic, ANGLE_SCHEMA).log({"step": step, **_degrees(slg_rad)}, log_time=t_ns)
-        self._count(topic)
+        message = {"step": step, **_degrees(slg_rad)}
+        self._json(t_ns, angle_topic(module_id, kind), ANGLE_SCHEMA, message)
 
     def relays(
         self,
@@ -177,16 +204,12 @@ class McapRecording:
         message.update({f"hook_{c}": motors_on >> (6 + i) & 1 for i, c in enumerate("ABCD")})
         message.update({f"phase_{c}": p for c, p in zip("ABCD", phases, strict=False)})
         message.update(queued=queued, faults=faults)
-        topic = relays_topic(module_id)
-        self._channel(topic, RELAYS_SCHEMA).log(message, log_time=t_ns)
-        self._count(topic)
+        self._json(t_ns, relays_topic(module_id), RELAYS_SCHEMA, message)
 
     def pose(self, t_ns: int, world: Geometry, locks: Mapping[Port, LockState]) -> None:
         """Frames and scene of one assembly pose."""
-        self._tf.log(transforms(t_ns, world), log_time=t_ns)
-        self._scene.log(scene_update(t_ns, world, locks), log_time=t_ns)
-        self._count(TF_TOPIC)
-        self._count(SCENE_TOPIC)
+        self._typed(t_ns, TF_TOPIC, transforms(t_ns, world))
+        self._typed(t_ns, SCENE_TOPIC, scene_update(t_ns, world, locks))
 
     def log(
         self,
@@ -198,10 +221,8 @@ class McapRecording:
         faults: bool = False,
     ) -> None:
         """A line on ``/journal`` (or ``/faults``)."""
-        topic = FAULTS_TOPIC if faults else JOURNAL_TOPIC
         message = Log(timestamp=timestamp(t_ns), level=level, message=text, name=name)
-        self._logs[topic].log(message, log_time=t_ns)
-        self._count(topic)
+        self._typed(t_ns, FAULTS_TOPIC if faults else JOURNAL_TOPIC, message)
 
     def entry(self, t_ns: int, entry: Mapping[str, Any]) -> None:
         """A journal entry, whatever its kind: a Log named after its event, with the
@@ -211,16 +232,14 @@ class McapRecording:
         level = LogLevel.Error if error else LogLevel.Info
         text = json.dumps(dict(entry), separators=(",", ":"), default=str)
         self.log(t_ns, event, text, level=level)
-        self._channel(ENTRIES_TOPIC, ENTRY_SCHEMA).log(json.loads(text), log_time=t_ns)
-        self._count(ENTRIES_TOPIC)
+        self._json(t_ns, ENTRIES_TOPIC, ENTRY_SCHEMA, json.loads(text))
         if error:
             self.log(t_ns, event, str(error), level=LogLevel.Error, faults=True)
 
     # --------------------------------------------------------------- files
     def close(self) -> Path:
-        """Finish the file and give it its name."""
-        for channel in self._json.values():
-            channel.close()
+        """Finish the file and give it its name (a live view's channels stay)."""
+        self._own.close()
         self._writer.close()
         os.replace(self._part, self.path)
         return self.path

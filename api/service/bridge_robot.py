@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from api.recording import ExecutionRecorder
+from api.recording.live import LiveView
 from api.service.core import example_start
 from api.service.robot import (
     ExecutionOutcome,
@@ -78,8 +79,10 @@ class BridgeRobot:
         kind: RobotKind,
         server: SimServer | None = None,
         settings: ExecutionSettings | None = None,
+        live: LiveView | None = None,
     ) -> None:
         self._clients = dict(clients)
+        self._live = live
         self._kind: RobotKind = kind
         self._server = server
         self._settings = settings or ExecutionSettings()
@@ -165,7 +168,7 @@ class BridgeRobot:
         ``on_step``; with ``record_to`` a recorder writes the MCAP file there."""
         executable = parse_plan(plan, source="plan")
         clients = {m: self._clients[m] for m in executable.module_ids}
-        recorder = _recorder(executable, record_to)
+        recorder = _recorder(executable, record_to, self._live)
 
         def on_event(entry: JournalEntry) -> None:
             if recorder is not None:
@@ -272,15 +275,19 @@ class BridgeRobot:
                 client.link.close()
         if self._server is not None:
             self._server.stop()
+        if self._live is not None:
+            self._live.close()
 
 
-def _recorder(plan: ExecutablePlan, path: str | None) -> ExecutionRecorder | None:
-    """A recorder into ``path``, or None (none asked for, or the file cannot be made:
-    the execution runs all the same)."""
+def _recorder(
+    plan: ExecutablePlan, path: str | None, live: LiveView | None
+) -> ExecutionRecorder | None:
+    """A recorder into ``path`` (and the live view), or None (none asked for, or the
+    file cannot be made: the execution runs all the same)."""
     if path is None:
         return None
     try:
-        return ExecutionRecorder(plan, path)
+        return ExecutionRecorder(plan, path, live=None if live is None else live.channels)
     except OSError as exc:
         _log.warning("no recording: %s", exc)
         return None
@@ -318,6 +325,8 @@ class BridgeSpec:
     known_slg_deg: dict[str, Any]
     configuration: dict[str, Any] | None
     start_tolerance_deg: float
+    foxglove: tuple[str, int] | None = None
+    """(host, port) of the live view (:mod:`api.recording.live`), or None."""
 
 
 def bridge_spec(settings: ServiceSettings, store: Store) -> BridgeSpec:
@@ -345,7 +354,15 @@ def bridge_spec(settings: ServiceSettings, store: Store) -> BridgeSpec:
         known,
         configuration,
         float(settings.start_tolerance_deg),
+        _foxglove_address(settings),
     )
+
+
+def _foxglove_address(settings: ServiceSettings) -> tuple[str, int] | None:
+    """Loopback unless a token is set (the protocol has no authentication)."""
+    if settings.foxglove_port is None:
+        return None
+    return (settings.host if settings.token else "127.0.0.1", settings.foxglove_port)
 
 
 def build_bridge(spec: BridgeSpec) -> BridgeRobot:
@@ -382,7 +399,17 @@ def build_bridge(spec: BridgeSpec) -> BridgeRobot:
         "mixed" if spec.sim_ids and spec.hardware else "simulated" if spec.sim_ids else "hardware"
     )
     tolerance = ExecutionSettings(start_tolerance_rad=deg_to_rad(spec.start_tolerance_deg))
-    return BridgeRobot(clients, kind=kind, server=server, settings=tolerance)
+    live = None
+    if spec.foxglove is not None:
+        try:
+            live = LiveView(*spec.foxglove)
+        except OSError:
+            for client in clients.values():
+                client.link.close()
+            if server is not None:
+                server.stop()
+            raise
+    return BridgeRobot(clients, kind=kind, server=server, settings=tolerance, live=live)
 
 
 def robot_from_settings(settings: ServiceSettings, store: Store) -> RobotBackend:

@@ -88,6 +88,8 @@ class ServiceSettings:
             state before an execution is refused.
         allowed_hosts: host names the ``Host`` header may name besides the loopback
             names and ``host`` (``--allowed-host``); see :meth:`host_allowlist`.
+        foxglove_port: serve the recordings' channels live to Foxglove on this port
+            (``--foxglove-port``; 0: any free port), on loopback unless a token is set.
     """
 
     db_path: Path = DEFAULT_DB_PATH
@@ -103,6 +105,7 @@ class ServiceSettings:
     max_attempts: int = 2
     start_tolerance_deg: float = 3.0
     allowed_hosts: tuple[str, ...] = ()
+    foxglove_port: int | None = None
 
     def host_allowlist(self) -> tuple[str, ...]:
         """Every name a request's ``Host`` may give: the loopback names, the listening
@@ -129,6 +132,8 @@ class ServiceSettings:
             raise InputError("token: at least 8 characters")
         if not 0 <= self.port <= 65535:
             raise InputError(f"--port {self.port}: must be in [0, 65535]")
+        if self.foxglove_port is not None and not 0 <= self.foxglove_port <= 65535:
+            raise InputError(f"--foxglove-port {self.foxglove_port}: must be in [0, 65535]")
         if self.workers < 1:
             raise InputError(f"workers {self.workers}: at least 1")
         if self.max_attempts < 1:
