@@ -36,7 +36,9 @@ from hw_bridge.samples import ExecutionSample, StateSample  # noqa: E402
 PLAN = ROOT / "tests" / "data" / "paper_transition_plan.json"
 
 
-def _run(record: Path | None) -> dict[str, Any]:
+def _run(record: Path | None) -> dict[str, Any] | None:
+    """One execution's figures; None when it did not succeed (a dead-man on a machine
+    too busy to feed it: counted, not measured)."""
     plan = load_plan(PLAN)
     polls: list[float] = []
     with _sim_clients(plan) as clients:
@@ -58,7 +60,9 @@ def _run(record: Path | None) -> dict[str, Any]:
         t = time.perf_counter()
         path = recorder.close() if recorder is not None else None
         closing = time.perf_counter() - t
-    assert result.status.value == "succeeded", result.error
+    if result.status.value != "succeeded":
+        print(f"  run {result.status.value}: {result.error}", flush=True)
+        return None
     duration = result.journal[-1].t_s
     gaps = np.diff(polls)
     out = {
@@ -83,12 +87,20 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3)
     args = parser.parse_args()
     rows: dict[str, list[dict[str, Any]]] = {"without": [], "with": []}
+    failed = {"without": 0, "with": 0}
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.runs):
-            rows["without"].append(_run(None))
-            rows["with"].append(_run(Path(tmp) / f"run{k}.mcap"))
-            print(f"run {k + 1}: {rows['without'][-1]} / {rows['with'][-1]}", flush=True)
+            for name, path in (("without", None), ("with", Path(tmp) / f"run{k}.mcap")):
+                row = _run(path)
+                if row is None:
+                    failed[name] += 1
+                else:
+                    rows[name].append(row)
+                print(f"run {k + 1} {name} recording: {row}", flush=True)
     for name, runs in rows.items():
+        print(f"{name} recording: {failed[name]} of {args.runs} runs did not succeed")
+        if not runs:
+            continue
         keys = runs[0].keys()
         medians = {key: round(statistics.median(r[key] for r in runs), 4) for key in keys}
         print(f"{name} recording, medians of {len(runs)}: {medians}")
