@@ -16,10 +16,9 @@ import threading
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from api.cli._common import print_json
-from api.recording import ExecutionRecorder
 from hw_bridge.calibration import calibrate, load_calibrations
 from hw_bridge.client import ModuleClient
 from hw_bridge.discovery import open_link
@@ -27,6 +26,9 @@ from hw_bridge.execute import ExecutionStatus, JournalEntry, PlanExecutor
 from hw_bridge.plan_input import ExecutablePlan, load_plan
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from topology.errors import InputError
+
+if TYPE_CHECKING:  # the recorder (Foxglove SDK) is imported only when asked for
+    from api.recording import ExecutionRecorder
 
 __all__ = ["parse_ports", "register", "run"]
 
@@ -114,6 +116,8 @@ def _recorder(plan: ExecutablePlan, path: Path | None, source: Path) -> Executio
         return None
     if path.suffix != ".mcap":
         raise InputError(f"--record: {path} must end in .mcap")
+    from api.recording import ExecutionRecorder
+
     try:
         return ExecutionRecorder(plan, path, metadata={"plan": source.name})
     except OSError as exc:

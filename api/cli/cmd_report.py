@@ -6,9 +6,6 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from api.cli._plans import read_plan
-from api.recording.report import load_run, write_report
-
 __all__ = ["register", "run"]
 
 
@@ -30,6 +27,9 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from api.cli._plans import read_plan
+    from api.recording.report import load_run, write_report
+
     plan = read_plan(args.plan) if args.plan else None
     summary = write_report(load_run(args.source, plan), args.output)
     if args.json:

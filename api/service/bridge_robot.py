@@ -17,12 +17,10 @@ import logging
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from api.recording import ExecutionRecorder
-from api.recording.live import LiveView
 from api.service.core import example_start
 from api.service.robot import (
     ExecutionOutcome,
@@ -43,6 +41,10 @@ from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from hw_bridge.sim.server import SimServer
 from topology.errors import BridgeError, ModurError
 from topology.units import deg_to_rad, rad_to_deg
+
+if TYPE_CHECKING:  # the Foxglove SDK is loaded only where a recording is made
+    from api.recording import ExecutionRecorder
+    from api.recording.live import LiveView
 
 __all__ = [
     "DEFAULT_SLG_DEG",
@@ -286,6 +288,8 @@ def _recorder(
     file cannot be made: the execution runs all the same)."""
     if path is None:
         return None
+    from api.recording import ExecutionRecorder
+
     try:
         return ExecutionRecorder(plan, path, live=None if live is None else live.channels)
     except OSError as exc:
@@ -401,6 +405,8 @@ def build_bridge(spec: BridgeSpec) -> BridgeRobot:
     tolerance = ExecutionSettings(start_tolerance_rad=deg_to_rad(spec.start_tolerance_deg))
     live = None
     if spec.foxglove is not None:
+        from api.recording.live import LiveView
+
         try:
             live = LiveView(*spec.foxglove)
         except OSError:
