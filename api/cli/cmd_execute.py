@@ -16,7 +16,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from api.cli._common import print_json
 from api.cli.progress import ExecuteStatus, StatusLine
@@ -28,6 +28,9 @@ from hw_bridge.plan_input import ExecutablePlan, load_plan
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from topology.errors import InputError
 
+if TYPE_CHECKING:  # the recorder (Foxglove SDK) is imported only when asked for
+    from api.recording import ExecutionRecorder
+
 __all__ = ["parse_ports", "register", "run"]
 
 
@@ -37,6 +40,12 @@ def register(sub: Any) -> None:
     p.add_argument("--ports", help="module=PORT,... (default: simulated modules)")
     p.add_argument("--calibration", type=Path, help="calibration file of the real modules")
     p.add_argument("--journal", type=Path, help="append every journal entry here (JSON lines)")
+    p.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.mcap",
+        help="record the execution as an MCAP file (opens in Foxglove; docs/recordings.md)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -92,8 +101,10 @@ def _sim_clients(plan: ExecutablePlan) -> Iterator[dict[str, ModuleClient]]:
         server.stop()
 
 
-def _journal_writer(stream: IO[str] | None) -> Any:
+def _journal_writer(stream: IO[str] | None, recorder: ExecutionRecorder | None) -> Any:
     def write(entry: JournalEntry) -> None:
+        if recorder is not None:
+            recorder.on_event(entry)
         if stream is not None:
             stream.write(json.dumps(entry.to_json()) + "\n")
             stream.flush()
@@ -101,10 +112,31 @@ def _journal_writer(stream: IO[str] | None) -> Any:
     return write
 
 
+def _recorder(plan: ExecutablePlan, path: Path | None, source: Path) -> ExecutionRecorder | None:
+    if path is None:
+        return None
+    if path.suffix != ".mcap":
+        raise InputError(f"--record: {path} must end in .mcap")
+    from api.recording import ExecutionRecorder
+
+    try:
+        return ExecutionRecorder(plan, path, metadata={"plan": source.name})
+    except OSError as exc:
+        raise InputError(f"--record: {exc}") from exc
+
+
+def _close_recording(recorder: ExecutionRecorder) -> None:
+    if recorder.close() is None:
+        print(f"warning: the recording was not written: {recorder.error}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan)
     ports = parse_ports(args.ports) if args.ports else plan.addresses()
+    recorder = _recorder(plan, args.record, args.plan)
     with ExitStack() as stack:
+        if recorder is not None:
+            stack.callback(_close_recording, recorder)
         journal = stack.enter_context(args.journal.open("a")) if args.journal else None
         if ports:
             clients = stack.enter_context(_real_clients(plan, ports, args.calibration))
@@ -112,13 +144,19 @@ def run(args: argparse.Namespace) -> int:
             clients = stack.enter_context(_sim_clients(plan))
         status = stack.enter_context(StatusLine("executing"))  # stderr, only on a terminal
         shown = ExecuteStatus(status, plan.steps)
-        write = _journal_writer(journal)
+        write = _journal_writer(journal, recorder)
 
         def on_event(entry: JournalEntry) -> None:
             write(entry)
             shown.event(entry)
 
-        executor = PlanExecutor(plan, clients, on_event=on_event, on_progress=shown.tick)
+        executor = PlanExecutor(
+            plan,
+            clients,
+            on_event=on_event,
+            on_progress=shown.tick,
+            on_sample=None if recorder is None else recorder.on_sample,
+        )
         worker_result: list[Any] = []
         worker = threading.Thread(target=lambda: worker_result.append(executor.run()))
         previous = signal.signal(signal.SIGTERM, lambda *_: executor.estop())

@@ -18,7 +18,7 @@ import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,11 +37,15 @@ from hw_bridge.client import ModuleClient, Reading
 from hw_bridge.codes import SensorStatus
 from hw_bridge.discovery import open_link
 from hw_bridge.execute import ExecutionSettings, JournalEntry, PlanExecutor
-from hw_bridge.plan_input import parse_plan
+from hw_bridge.plan_input import ExecutablePlan, parse_plan
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from hw_bridge.sim.server import SimServer
 from topology.errors import BridgeError, ModurError
 from topology.units import deg_to_rad, rad_to_deg
+
+if TYPE_CHECKING:  # the Foxglove SDK is loaded only where a recording is made
+    from api.recording import ExecutionRecorder
+    from api.recording.live import LiveView
 
 __all__ = [
     "DEFAULT_SLG_DEG",
@@ -78,8 +82,10 @@ class BridgeRobot:
         kind: RobotKind,
         server: SimServer | None = None,
         settings: ExecutionSettings | None = None,
+        live: LiveView | None = None,
     ) -> None:
         self._clients = dict(clients)
+        self._live = live
         self._kind: RobotKind = kind
         self._server = server
         self._settings = settings or ExecutionSettings()
@@ -159,17 +165,28 @@ class BridgeRobot:
         *,
         on_step: Callable[[dict[str, Any]], None],
         should_abort: Callable[[], bool],
+        record_to: str | None = None,
     ) -> ExecutionOutcome:
-        """Run ``plan`` with the bridge's executor; every journal entry goes to ``on_step``."""
+        """Run ``plan`` with the bridge's executor; every journal entry goes to
+        ``on_step``; with ``record_to`` a recorder writes the MCAP file there."""
         executable = parse_plan(plan, source="plan")
         clients = {m: self._clients[m] for m in executable.module_ids}
+        recorder = _recorder(executable, record_to, self._live)
 
         def on_event(entry: JournalEntry) -> None:
+            if recorder is not None:
+                recorder.on_event(entry)
             data = entry.to_json()
             self._remember(data)
             on_step(data)
 
-        executor = PlanExecutor(executable, clients, settings=self._settings, on_event=on_event)
+        executor = PlanExecutor(
+            executable,
+            clients,
+            settings=self._settings,
+            on_event=on_event,
+            on_sample=None if recorder is None else recorder.on_sample,
+        )
         with self._io:  # no read is in flight on these links from here on
             for client in clients.values():
                 client.clear_faults()  # a previous emergency stop or dead-man trip
@@ -190,6 +207,8 @@ class BridgeRobot:
             with self._lock:
                 for module_id in clients:
                     self._running.pop(module_id, None)
+            if recorder is not None and recorder.close() is None:
+                _log.warning("the recording %s was not written: %s", record_to, recorder.error)
         status: OutcomeStatus = "failed"  # queued or running: not expected after run()
         if result.status.value in ("succeeded", "failed", "aborted", "interrupted"):
             status = result.status.value  # type: ignore[assignment]
@@ -259,6 +278,24 @@ class BridgeRobot:
                 client.link.close()
         if self._server is not None:
             self._server.stop()
+        if self._live is not None:
+            self._live.close()
+
+
+def _recorder(
+    plan: ExecutablePlan, path: str | None, live: LiveView | None
+) -> ExecutionRecorder | None:
+    """A recorder into ``path`` (and the live view), or None (none asked for, or the
+    file cannot be made: the execution runs all the same)."""
+    if path is None:
+        return None
+    from api.recording import ExecutionRecorder
+
+    try:
+        return ExecutionRecorder(plan, path, live=None if live is None else live.channels)
+    except OSError as exc:
+        _log.warning("no recording: %s", exc)
+        return None
 
 
 # ------------------------------------------------------------------ building
@@ -294,6 +331,8 @@ class BridgeSpec:
     configuration: dict[str, Any] | None
     start_tolerance_deg: float
     calibration: Path | None = None
+    foxglove: tuple[str, int] | None = None
+    """(host, port) of the live view (:mod:`api.recording.live`), or None."""
 
 
 def bridge_spec(settings: ServiceSettings, store: Store) -> BridgeSpec:
@@ -322,7 +361,15 @@ def bridge_spec(settings: ServiceSettings, store: Store) -> BridgeSpec:
         configuration,
         float(settings.start_tolerance_deg),
         settings.calibration,
+        _foxglove_address(settings),
     )
+
+
+def _foxglove_address(settings: ServiceSettings) -> tuple[str, int] | None:
+    """Loopback unless a token is set (the protocol has no authentication)."""
+    if settings.foxglove_port is None:
+        return None
+    return (settings.host if settings.token else "127.0.0.1", settings.foxglove_port)
 
 
 def build_bridge(spec: BridgeSpec) -> BridgeRobot:
@@ -362,7 +409,19 @@ def build_bridge(spec: BridgeSpec) -> BridgeRobot:
         "mixed" if spec.sim_ids and spec.hardware else "simulated" if spec.sim_ids else "hardware"
     )
     tolerance = ExecutionSettings(start_tolerance_rad=deg_to_rad(spec.start_tolerance_deg))
-    return BridgeRobot(clients, kind=kind, server=server, settings=tolerance)
+    live = None
+    if spec.foxglove is not None:
+        from api.recording.live import LiveView
+
+        try:
+            live = LiveView(*spec.foxglove)
+        except OSError:
+            for client in clients.values():
+                client.link.close()
+            if server is not None:
+                server.stop()
+            raise
+    return BridgeRobot(clients, kind=kind, server=server, settings=tolerance, live=live)
 
 
 def robot_from_settings(settings: ServiceSettings, store: Store) -> RobotBackend:

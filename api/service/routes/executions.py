@@ -13,6 +13,7 @@ from api.service.problems import ApiProblem, not_found
 from api.service.routes.plans import _SSE_HEADERS, SSE_RESPONSE, AfterQuery, _event_id
 from api.service.schemas import ExecutionPublic, ExecutionRequest, StopPublic
 from api.service.store import EXECUTION_TERMINAL
+from api.service.store_views import execution_links
 
 __all__ = ["router"]
 
@@ -35,7 +36,8 @@ def _row(service: Service, execution_id: str) -> dict[str, Any]:
 
 def _public(row: dict[str, Any]) -> ExecutionPublic:
     keys = ExecutionPublic.model_fields
-    return ExecutionPublic(**{k: v for k, v in row.items() if k in keys})
+    fields = {k: v for k, v in row.items() if k in keys}
+    return ExecutionPublic(**{**fields, "links": execution_links(row["id"])})
 
 
 @router.post(
