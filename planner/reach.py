@@ -66,12 +66,8 @@ class TargetUnreachable(NoPlanFound):
         super().__init__(message)
         self.index, self.best, self.binding = index, best, binding
         self.problems = [
-            {
-                "loc": ["targets", index],
-                "detail": f"best reach {best.position_mm:.1f} mm and "
-                f"{np.degrees(max(best.axis_rad, best.x_rad)):.1f} deg away; bound by {binding}",
-                "code": self.code,
-            }
+            f"targets[{index}]: best reach {best.position_mm:.1f} mm and "
+            f"{np.degrees(max(best.axis_rad, best.x_rad)):.1f} deg away; bound by {binding}"
         ]
 
 
