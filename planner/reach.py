@@ -44,7 +44,14 @@ from topology.configuration import Configuration
 from topology.errors import InputError, InvalidProblem, NoPlanFound, PathPlanningError
 from topology.plan import GoalMatch, PlanDocument
 
-__all__ = ["REACH_IK", "ReachOptions", "TargetUnreachable", "chain_modules", "reach"]
+__all__ = [
+    "REACH_IK",
+    "ReachOptions",
+    "ReachProblem",
+    "TargetUnreachable",
+    "chain_modules",
+    "reach",
+]
 
 #: Inverse-kinematics effort of one target: more and wider starts than a transition's
 #: face alignment (a target may lie far from the start), no giving up early.
@@ -113,6 +120,41 @@ def chain_modules(state: PlanState, module: int, limit: int | None = None) -> li
         out.append(m)
         m = int(state.model.parent[m])
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class ReachProblem:
+    """A checked start (locked connections; released faces that touch), the reaching
+    connector (module index, connector index) and the modules that move."""
+
+    state: PlanState
+    end: tuple[int, int]
+    modules: list[int]
+
+    @classmethod
+    def of(
+        cls, start: Configuration, module_id: str, connector: str, max_modules: int | None = None
+    ) -> ReachProblem:
+        """Raises InvalidProblem (invalid start, unknown or connected connector) or
+        InputError (a connector name other than A..D)."""
+        problems = configuration_problems(start)
+        if problems:
+            raise InvalidProblem("the start is not a valid configuration", problems)
+        topology = start.topology.locked_only()
+        touching = frozenset(
+            c
+            for c in start.topology.connections
+            if not c.locked and not c.a.is_dock and not c.b.is_dock
+        )
+        state = PlanState(start.with_topology(topology), touching)
+        end = _end_of(state, module_id, connector)
+        return cls(state, end, chain_modules(state, end[0], max_modules))
+
+    def space(self) -> MotionSpace:
+        """The motion space of the chain from the start."""
+        return MotionSpace(
+            self.state.model, self.state.poses, self.modules, tuple(self.state.touching)
+        )
 
 
 def _end_of(state: PlanState, module_id: str, connector: str) -> tuple[int, int]:
@@ -246,22 +288,12 @@ def reach(
     if not targets:
         raise InputError("a motion needs at least one target")
     t0 = time.perf_counter()
-    problems = configuration_problems(start)
-    if problems:
-        raise InvalidProblem("the start is not a valid configuration", problems)
-    topology = start.topology.locked_only()
-    touching = frozenset(
-        c
-        for c in start.topology.connections
-        if not c.locked and not c.a.is_dock and not c.b.is_dock
-    )
-    state = PlanState(start.with_topology(topology), touching)
-    end = _end_of(state, module_id, connector)
+    problem = ReachProblem.of(start, module_id, connector, options.max_modules)
+    state, end, modules = problem.state, problem.end, problem.modules
     settings = replace(options.settings, ompl_planner=options.ompl_planner)
     budget = Budget(max_time_s=options.time_limit_s, should_stop=should_stop)
     stats = RunStats()
     ctx = PlanContext(settings=settings, budget=budget, seed=options.seed, stats=stats)
-    modules = chain_modules(state, end[0], options.max_modules)
     drafts: list[StepDraft] = []
     reached: list[dict[str, float]] = []
     for index, target in enumerate(targets):

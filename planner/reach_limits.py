@@ -117,6 +117,11 @@ def binding_limit(
     height = faces[..., 2, 3] - TABLE_I.connector_radius_mm * np.sqrt(
         np.maximum(0.0, 1.0 - faces[..., 2, 2] ** 2)
     )
+    for conn in model.topology.connections:  # a face on a dock sits on the plane
+        for a, b in ((conn.a, conn.b), (conn.b, conn.a)):
+            if b.is_dock and not a.is_dock and model.topology.index_of(a.node) in space.affected:
+                k = space.affected.index(model.topology.index_of(a.node))
+                height[k, CONNECTORS.index(str(a.connector))] = np.inf
     low = np.unravel_index(int(np.argmin(height)), height.shape)
     candidates.append(
         (

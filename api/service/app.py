@@ -29,7 +29,7 @@ from api.service.idempotency import IdempotencyMiddleware
 from api.service.jobs import PlanningJobs
 from api.service.problems import Problem, ProblemItem, install_problem_handlers
 from api.service.robot import RobotBackend
-from api.service.routes import configurations, executions, plans, realize, system
+from api.service.routes import configurations, executions, motions, plans, realize, system
 from api.service.settings import ServiceSettings
 from api.service.store import Store
 from topology.errors import ModurError
@@ -80,7 +80,7 @@ def create_app(
     app.state.service = None
     app.state.startup_error = None
     install_problem_handlers(app)
-    for module in (configurations, realize, plans, executions, system):
+    for module in (configurations, realize, plans, motions, executions, system):
         app.include_router(module.router)
     app.add_middleware(IdempotencyMiddleware, store=lambda: _store_of(app))
     app.add_middleware(RequestGuard, allowed_hosts=settings.host_allowlist())

@@ -61,8 +61,9 @@ def plan_job(
     should_stop: Callable[[], bool],
     progress: Callable[[dict[str, Any]], None],
 ) -> dict[str, Any]:
-    """One planning call (:func:`planner.plan`) on configuration documents; runs in a
-    planning worker process. Returns the plan document as JSON data.
+    """One planning call (:func:`planner.plan`, or for a motion request
+    :func:`planner.reach.reach`) on configuration documents; runs in a planning worker
+    process. Returns the plan document as JSON data.
 
     Raises:
         InvalidProblem, NoPlanFound, PlanningTimeout, PlanningCancelled: the planner's.
@@ -73,6 +74,19 @@ def plan_job(
     from planner import plan_to_goal
     from topology.document import ConfigurationDocument
 
+    if "motion" in options:  # POST /motions: a connector to its targets
+        from api.motions import run_reach, targets_from_data
+
+        motion = options["motion"]
+        document = run_reach(
+            configuration(start),
+            motion["connector"],
+            targets_from_data(motion["targets"]),
+            options,
+            should_stop=should_stop,
+            progress=progress,
+        )
+        return document.model_dump(mode="json")
     document = plan_to_goal(  # a topology-only goal is realised first
         configuration(start),
         ConfigurationDocument.model_validate(goal),
