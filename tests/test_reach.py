@@ -176,3 +176,18 @@ def test_modur_reach_writes_a_plan_that_replays_and_refuses_what_it_cannot(tmp_p
         tmp_path,
     )
     assert bad.returncode == 2 and "MODULE.CONNECTOR" in bad.stderr
+
+
+def test_modur_workspace_chain_measures_the_end_connector(tmp_path: Path) -> None:
+    plot = tmp_path / "ws.png"
+    args = ["workspace", "--chain", str(CHAIN_4), "--end", "m4.C", "--max-modules", "2"]
+    args += ["--cell", "80", "--max-samples", "2048", "--json", "--plot", str(plot)]
+    done = _run(args, tmp_path)
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
+    assert data["moving"] == ["m3", "m4"] and data["samples"] == 2048
+    assert data["volume_mm3"] == pytest.approx(data["cells"] * 80.0**3)
+    assert data["reach_from_fixed_centre_mm"]["max"] <= 3 * 98.26 + 1e-3  # 2 L + L from m3
+    assert plot.stat().st_size > 10_000 and plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bad = _run(["workspace", "--chain", str(CHAIN_4), "--end", "m4.C", "--fix-a", "10"], tmp_path)
+    assert bad.returncode == 2 and "--fix-a" in bad.stderr

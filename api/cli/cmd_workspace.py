@@ -47,11 +47,14 @@ def register(sub: Any) -> None:
         "--tolerance",
         type=float,
         metavar="PP",
-        default=100 * DEFAULT_TOLERANCE,
-        help="stop when doubling the samples adds less (percentage points, default 0.1)",
+        help="stop when doubling the samples adds less (percentage points, default 0.1; "
+        "with --chain percent of the volume, default 2)",
     )
     p.add_argument(
-        "--max-samples", type=int, metavar="N", default=1 << 28, help="give up beyond N poses"
+        "--max-samples",
+        type=int,
+        metavar="N",
+        help="give up beyond N poses (default 2^28; with --chain 65536 valid states)",
     )
     p.add_argument(
         "--no-refine",
@@ -72,6 +75,18 @@ def register(sub: Any) -> None:
         metavar="DEG",
         default=5.0,
         help="with --figures: cell size of the enumerated B positions and of C (default 5)",
+    )
+    p.add_argument(
+        "--chain",
+        metavar="CONFIG",
+        help="the workspace of a chain's end connector instead (with --end; docs/reach.md)",
+    )
+    p.add_argument("--end", metavar="MODULE.CONNECTOR", help="with --chain: the end connector")
+    p.add_argument(
+        "--cell", type=float, metavar="MM", help="with --chain: the cubic cell side (default 50)"
+    )
+    p.add_argument(
+        "--max-modules", type=int, metavar="N", help="with --chain: modules nearest --end that move"
     )
     p.set_defaults(func=run)
 
@@ -137,13 +152,22 @@ def _writable(flag: str, path: Path, *, suffix: str | None = None) -> Path:
 def _check_numbers(args: argparse.Namespace) -> None:
     if args.seed < 0:
         raise InputError(f"--seed {args.seed}: must be an integer >= 0")
+    if args.tolerance is None:
+        args.tolerance = 100 * DEFAULT_TOLERANCE
     if not (math.isfinite(args.tolerance) and 0 < args.tolerance < 100):
         raise InputError(f"--tolerance {args.tolerance:g}: must be in (0, 100) percentage points")
-    if args.max_samples < 1:
+    if args.max_samples is not None and args.max_samples < 1:
         raise InputError(f"--max-samples {args.max_samples}: must be a positive integer")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.chain is not None or args.end is not None:
+        from api.cli._chain_workspace import run_chain
+
+        return run_chain(args)
+    for flag in ("cell", "max_modules"):
+        if getattr(args, flag) is not None:
+            raise InputError(f"--{flag.replace('_', '-')}: only with --chain")
     limits = limits_from_args(args)
     res_rad = _resolution("--resolution", args.resolution)
     _check_numbers(args)
@@ -159,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
         resolution_rad=res_rad,
         seed=args.seed,
         tolerance=args.tolerance / 100.0,
-        max_samples=args.max_samples,
+        max_samples=args.max_samples if args.max_samples is not None else 1 << 28,
         refine=args.refine,
     )
     out = result_json(result)
