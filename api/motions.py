@@ -5,7 +5,8 @@ A target as JSON data (``modur reach --targets FILE``, ``POST /motions``)::
     {"position_mm": [x, y, z], "axis": [x, y, z], "x_axis": [x, y, z] | null,
      "position_tol_mm": 1.0, "axis_tol_deg": 1.0, "x_tol_deg": 1.0}
 
-``x_axis`` and the tolerances are optional (defaults:
+``axis`` (null: any direction, the position alone), ``x_axis`` (null: any turn
+about the axis) and the tolerances are optional (defaults:
 :data:`planner.reach_target.DEFAULT_POSITION_TOL_MM` and ``DEFAULT_ANGLE_TOL_RAD``,
 1 mm and 1 deg). :func:`run_reach` is the one call both edges make.
 """
@@ -68,10 +69,9 @@ def target_from_data(data: Any, where: str = "target") -> Any:
     unknown = sorted(set(data) - TARGET_KEYS)
     if unknown:
         raise InputError(f"{where}: unknown key(s) {unknown}; known: {sorted(TARGET_KEYS)}")
-    for key in ("position_mm", "axis"):
-        if key not in data:
-            raise InputError(f"{where}.{key}: missing")
-    x_axis = data.get("x_axis")
+    if "position_mm" not in data:
+        raise InputError(f"{where}.position_mm: missing")
+    axis, x_axis = data.get("axis"), data.get("x_axis")
     tols: dict[str, float] = {}
     for key, name, default in (
         ("position_tol_mm", "position_tol_mm", DEFAULT_POSITION_TOL_MM),
@@ -88,7 +88,7 @@ def target_from_data(data: Any, where: str = "target") -> Any:
     try:
         return ReachTarget(
             np.array(_vector(data["position_mm"], f"{where}.position_mm")),
-            np.array(_vector(data["axis"], f"{where}.axis")),
+            None if axis is None else np.array(_vector(axis, f"{where}.axis")),
             None if x_axis is None else np.array(_vector(x_axis, f"{where}.x_axis")),
             **tols,
         )

@@ -70,9 +70,11 @@ class ReachTarget:
 
     Attributes:
         position_mm: (3,) the face centre in the world frame.
-        axis: (3,) the outward axis z_P (normalised here).
+        axis: (3,) the outward axis z_P (normalised here), or None for any direction
+            (the position alone, as the paper's tracking experiment asks).
         x_axis: (3,) the x axis x_P, or None for any turn about the axis; projected
-            onto the plane normal to ``axis`` (it may be up to 5 deg off it).
+            onto the plane normal to ``axis`` (it may be up to 5 deg off it); only
+            with an axis.
         position_tol_mm: largest distance of the face centre from ``position_mm``.
         axis_tol_rad, x_tol_rad: largest angles of z_P from ``axis``, x_P from
             ``x_axis``.
@@ -83,7 +85,7 @@ class ReachTarget:
     """
 
     position_mm: FloatArray
-    axis: FloatArray
+    axis: FloatArray | None
     x_axis: FloatArray | None = None
     position_tol_mm: float = DEFAULT_POSITION_TOL_MM
     axis_tol_rad: float = DEFAULT_ANGLE_TOL_RAD
@@ -94,9 +96,14 @@ class ReachTarget:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise InputError(f"position: three finite numbers (mm) expected, got {p.tolist()}")
         object.__setattr__(self, "position_mm", p)
-        z = _unit(self.axis, "axis")
+        if self.axis is None:
+            if self.x_axis is not None:
+                raise InputError("x axis: only with an axis")
+            z = None
+        else:
+            z = _unit(self.axis, "axis")
         object.__setattr__(self, "axis", z)
-        if self.x_axis is not None:
+        if self.x_axis is not None and z is not None:
             x = _unit(self.x_axis, "x axis")
             off = abs(math.asin(min(1.0, abs(float(x @ z)))))
             if off > X_AXIS_SLACK_RAD:
@@ -138,11 +145,8 @@ def _angle(a: FloatArray, b: FloatArray) -> float:
 def target_error(frame: FloatArray, target: ReachTarget) -> TargetError:
     """The error of a world connector frame (4, 4) against ``target``."""
     x = 0.0 if target.x_axis is None else _angle(frame[:3, 0], target.x_axis)
-    return TargetError(
-        float(np.linalg.norm(frame[:3, 3] - target.position_mm)),
-        _angle(frame[:3, 2], target.axis),
-        x,
-    )
+    z = 0.0 if target.axis is None else _angle(frame[:3, 2], target.axis)
+    return TargetError(float(np.linalg.norm(frame[:3, 3] - target.position_mm)), z, x)
 
 
 def reach_residual(
@@ -180,7 +184,9 @@ def reach_residual(
         poses = space.poses(q)
         centre_T, conn_T = model.frames_full(poses)
         frame = conn_T[:, end[0], end[1]]
-        parts = [frame[:, :3, 3] - p_t, L * (frame[:, :3, 2] - z_t)]
+        parts = [frame[:, :3, 3] - p_t]
+        if z_t is not None:
+            parts.append(L * (frame[:, :3, 2] - z_t))
         if x_t is not None:
             parts.append(L * (frame[:, :3, 0] - x_t))
         margins = pose_margins(poses[:, moving], limits).reshape(n, -1)

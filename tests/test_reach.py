@@ -191,3 +191,16 @@ def test_modur_workspace_chain_measures_the_end_connector(tmp_path: Path) -> Non
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bad = _run(["workspace", "--chain", str(CHAIN_4), "--end", "m4.C", "--fix-a", "10"], tmp_path)
     assert bad.returncode == 2 and "--fix-a" in bad.stderr
+
+
+@pytest.mark.slow
+def test_a_chain_tracks_the_helix_with_its_end_connector_on_simulated_modules() -> None:
+    from api.chain_helix import chain_start, run_chain_helix
+
+    result = run_chain_helix(chain_start(2), goals=6, seed=0)
+    assert result.goals == 6 and result.modules == 2
+    # HAPID stops within its thresholds; the single module tracks C to about 1 mm at the
+    # face: a chain of two, within a few mm (compliance of both modules adds up)
+    assert 0.0 < result.rmse_position_mm < 5.0
+    assert 0.0 < result.single_rmse_mm < 3.0
+    assert result.rmse_axis_deg < 3.0

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from api.cli._chain_helix import register_chain_helix
 from api.cli._common import print_json
 from hw_bridge.helix import HelixResult, run_helix
 from kinematics.module import pose_to_vectors
@@ -31,6 +32,7 @@ def register(sub: Any) -> None:
     helix.add_argument("--plot", type=Path, metavar="FILE.png", help="write a figure")
     helix.add_argument("--seed", type=int, default=0)
     helix.set_defaults(func=run_helix_command)
+    register_chain_helix(exp_sub)
 
 
 def _spherical_deg(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -39,7 +39,9 @@ def register(sub: Any) -> None:
     parser.add_argument("config", metavar="CONFIG", help="the start configuration (JSON)")
     parser.add_argument("end", metavar="MODULE.CONNECTOR", help="the connector that reaches")
     parser.add_argument("--position", metavar="X,Y,Z", help="target face centre (mm)")
-    parser.add_argument("--axis", metavar="X,Y,Z", help="target outward axis z of the face")
+    parser.add_argument(
+        "--axis", metavar="X,Y,Z", help="target outward axis z of the face (default: any)"
+    )
     parser.add_argument(
         "--x-axis", metavar="X,Y,Z", help="target x axis of the face (default: any turn)"
     )
@@ -92,8 +94,8 @@ def _targets(args: argparse.Namespace) -> list[Any]:
         if tols and isinstance(data, list):
             data = [{**tols, **t} if isinstance(t, dict) else t for t in data]
         return targets_from_data(data, where=args.targets)
-    if args.position is None or args.axis is None:
-        raise InputError("a target needs --position and --axis (or --targets FILE)")
+    if args.position is None:
+        raise InputError("a target needs --position (and --axis), or --targets FILE")
     data = {
         "position_mm": _triple("--position", args.position),
         "axis": _triple("--axis", args.axis),

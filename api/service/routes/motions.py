@@ -36,7 +36,7 @@ class MotionTarget(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     position_mm: Vector = Field(description="the face centre")
-    axis: Vector = Field(description="the face's outward axis z")
+    axis: Vector | None = Field(None, description="the face's outward axis z (null: any)")
     x_axis: Vector | None = Field(None, description="the face's x axis (null: any turn)")
     position_tol_mm: float | None = Field(None, gt=0, description="null: 1 mm")
     axis_tol_deg: float | None = Field(None, gt=0, description="null: 1 deg")
