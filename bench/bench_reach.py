@@ -27,9 +27,11 @@ import numpy as np
 from bench._common import timed
 from planner.reach import ReachOptions, ReachProblem, reach
 from planner.reach_sampling import reachable_targets
+from planner.reach_target import ReachTarget
 from topology.convert import configuration_from_document
 from topology.document import parse_document
 from topology.errors import PlanningError
+from topology.plan import PlanDocument
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -56,8 +58,12 @@ def main() -> None:
     load_before = os.getloadavg()
     times, ik, ompl, failures = [], [], [], []
     for i, target in enumerate(targets):
+
+        def one(t: ReachTarget = target, k: int = i) -> PlanDocument:
+            return reach(start, end, "C", [t], ReachOptions(seed=k))
+
         try:
-            dt, doc = timed(lambda t=target, k=i: reach(start, end, "C", [t], ReachOptions(seed=k)))
+            dt, doc = timed(one)
         except PlanningError as exc:
             failures.append({"target": i, "error": str(exc)})
             continue
