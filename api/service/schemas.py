@@ -42,6 +42,7 @@ __all__ = [
     "StopPublic",
     "ValidationPublic",
     "joint_states",
+    "known_ompl_planner",
     "plan_options",
 ]
 
@@ -114,6 +115,13 @@ def plan_options(options: dict[str, Any]) -> PlanOptions:
     )
 
 
+def known_ompl_planner(value: str) -> str:
+    """``value`` when it names one of the OMPL planners (a field validator)."""
+    if value not in PLANNERS:
+        raise ValueError(f"not one of {', '.join(PLANNERS)}")
+    return value
+
+
 class PlanRequest(_Request):
     """``POST /plans``: start and goal (a configuration, or the id of a stored one)."""
 
@@ -149,9 +157,7 @@ class PlanRequest(_Request):
     @field_validator("ompl_planner")
     @classmethod
     def _known_planner(cls, value: str) -> str:
-        if value not in PLANNERS:
-            raise ValueError(f"not one of {', '.join(PLANNERS)}")
-        return value
+        return known_ompl_planner(value)
 
 
 class PlanPublic(BaseModel):

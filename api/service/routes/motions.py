@@ -19,9 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator
 from api.motions import parse_end, targets_from_data
 from api.service.context import ServiceDep
 from api.service.problems import ApiProblem, ProblemItem, item, summary
-from api.service.routes.plans import _resolve, get_plan
-from api.service.schemas import ConfigurationRef, PlanPublic
-from planner import PLANNERS
+from api.service.routes.plans import _resolve, get_plan, time_limit
+from api.service.schemas import ConfigurationRef, PlanPublic, known_ompl_planner
 from topology.errors import InputError
 
 __all__ = ["MotionRequest", "MotionTarget", "router"]
@@ -62,12 +61,7 @@ class MotionRequest(BaseModel):
     )
     ompl_planner: str = Field("RRTConnect", min_length=1, max_length=64)
 
-    @field_validator("ompl_planner")
-    @classmethod
-    def _known_planner(cls, value: str) -> str:
-        if value not in PLANNERS:
-            raise ValueError(f"not one of {', '.join(PLANNERS)}")
-        return value
+    _known_planner = field_validator("ompl_planner")(known_ompl_planner)
 
 
 def _targets(request: MotionRequest, errors: list[ProblemItem]) -> list[dict[str, Any]]:
@@ -110,15 +104,7 @@ async def create_motion(request: MotionRequest, service: ServiceDep) -> Response
     targets = _targets(request, errors)
     if start is not None:
         errors += _end_problems(request.connector, start)
-    limit = request.time_limit_s or service.settings.default_time_limit_s
-    if limit > service.settings.max_time_limit_s:
-        errors.append(
-            item(
-                ["time_limit_s"],
-                f"{limit:g} s is over the service's limit of "
-                f"{service.settings.max_time_limit_s:g} s",
-            )
-        )
+    limit = time_limit(service, request.time_limit_s, errors)
     if errors or start is None:
         raise ApiProblem(
             "validation_error", summary(errors, "the motion cannot be planned"), errors=errors

@@ -68,15 +68,7 @@ async def create_plan(request: PlanRequest, service: ServiceDep) -> Response:
     errors: list[ProblemItem] = []
     start = await _resolve(service, request.start, "start", errors)
     goal = await _resolve(service, request.goal, "goal", errors)
-    limit = request.time_limit_s or service.settings.default_time_limit_s
-    if limit > service.settings.max_time_limit_s:
-        errors.append(
-            item(
-                ["time_limit_s"],
-                f"{limit:g} s is over the service's limit of "
-                f"{service.settings.max_time_limit_s:g} s",
-            )
-        )
+    limit = time_limit(service, request.time_limit_s, errors)
     if goal is not None and isinstance(request.goal_joint_states, list):
         errors += _goal_joint_state_problems(request.goal_joint_states, goal)
     if errors or start is None or goal is None:
@@ -95,6 +87,21 @@ async def create_plan(request: PlanRequest, service: ServiceDep) -> Response:
     assert view is not None
     headers = {"Location": f"/plans/{plan_id}"}
     return Response(view[1], status_code=202, media_type="application/json", headers=headers)
+
+
+def time_limit(service: Service, requested: float | None, errors: list[ProblemItem]) -> float:
+    """The request's time limit (None: the service's default), a problem when over the
+    service's limit."""
+    limit = requested or service.settings.default_time_limit_s
+    if limit > service.settings.max_time_limit_s:
+        errors.append(
+            item(
+                ["time_limit_s"],
+                f"{limit:g} s is over the service's limit of "
+                f"{service.settings.max_time_limit_s:g} s",
+            )
+        )
+    return limit
 
 
 def _goal_joint_state_problems(wanted: list[str], goal: dict[str, Any]) -> list[ProblemItem]:
