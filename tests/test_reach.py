@@ -57,8 +57,8 @@ def test_a_reachable_target_is_reached_and_the_plan_replays_valid() -> None:
     frame = _face(document, "m4", "C")
     # the target's default tolerances: 1 mm and 1 deg (docs/reach.md)
     assert np.linalg.norm(frame[:3, 3] - target.position_mm) <= 1.0
+    assert target.axis is not None and target.x_axis is not None
     assert math.degrees(math.acos(min(1.0, float(frame[:3, 2] @ target.axis)))) <= 1.0
-    assert target.x_axis is not None
     assert math.degrees(math.acos(min(1.0, float(frame[:3, 0] @ target.x_axis)))) <= 1.0
     # the modules no motion touches keep their joint states; the plan starts at the start
     given = json.loads(CHAIN_4.read_text())["modules"]
@@ -145,6 +145,7 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
 
 def test_modur_reach_writes_a_plan_that_replays_and_refuses_what_it_cannot(tmp_path: Path) -> None:
     (target,) = _targets(1, seed=21)
+    assert target.axis is not None
     xyz = ",".join(f"{v:.6f}" for v in target.position_mm)
     axis = ",".join(f"{v:.9f}" for v in target.axis)
     out = tmp_path / "reach.json"
@@ -204,3 +205,26 @@ def test_a_chain_tracks_the_helix_with_its_end_connector_on_simulated_modules() 
     assert 0.0 < result.rmse_position_mm < 5.0
     assert 0.0 < result.single_rmse_mm < 3.0
     assert result.rmse_axis_deg < 3.0
+
+
+def test_targets_from_json_name_the_place_of_a_bad_value() -> None:
+    from api.motions import parse_end, targets_from_data
+
+    good = {"position_mm": [0, 0, 300], "axis": [0, 0, 2], "axis_tol_deg": 2.0}
+    (one,) = targets_from_data([good])
+    assert one.axis is not None and np.allclose(one.axis, [0.0, 0.0, 1.0])
+    assert one.axis_tol_rad == pytest.approx(math.radians(2.0))
+    assert one.position_tol_mm == 1.0  # the default
+    free = targets_from_data({"position_mm": [1, 2, 3]})[0]
+    assert free.axis is None and free.x_axis is None
+    with pytest.raises(InputError, match=r"targets\[1\]\.position_mm: missing"):
+        targets_from_data([good, {"axis": [0, 0, 1]}])
+    with pytest.raises(InputError, match=r"targets\[0\]: unknown key"):
+        targets_from_data([{**good, "speed": 3}])
+    with pytest.raises(InputError, match=r"targets\[0\]\.axis: three numbers"):
+        targets_from_data([{**good, "axis": [0, 1]}])
+    with pytest.raises(InputError, match="out of the plane normal to the axis"):
+        targets_from_data([{**good, "x_axis": [0, 0.5, 1]}])
+    assert parse_end("M_C.B") == ("M_C", "B")
+    with pytest.raises(InputError, match=r"MODULE\.CONNECTOR"):
+        parse_end("M_C")
