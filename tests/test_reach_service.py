@@ -62,6 +62,7 @@ def _final(client: httpx.Client, url: str, timeout_s: float = 180.0) -> dict[str
 def _target(seed: int) -> dict[str, Any]:
     problem = ReachProblem.of(read_configuration(START), "M_C", "B")
     (t,) = reachable_targets(problem.space(), problem.end, 1, np.random.default_rng(seed))
+    assert t.axis is not None
     return {"position_mm": t.position_mm.tolist(), "axis": t.axis.tolist()}
 
 
