@@ -12,6 +12,8 @@ from planner.reach_sampling import ChainWorkspace
 
 __all__ = ["chain_workspace_json", "chain_workspace_summary", "plot_chain_workspace"]
 
+#: At most about this many reached points are drawn.
+MAX_DRAWN = 20_000
 METHOD = (
     "sampled: valid joint states of the moving modules (each module's pose parameters "
     "uniform in the pose box until it passes the four constraints, then collision-free "
@@ -70,18 +72,19 @@ def chain_workspace_summary(data: dict[str, Any]) -> str:
 def plot_chain_workspace(
     ws: ChainWorkspace, path: Path, *, title: str, chain_mm: np.ndarray
 ) -> Path:
-    """Three projections of the reached face centres, the start chain's centres drawn."""
+    """Three projections of the reached face centres (about ``MAX_DRAWN`` of them), the
+    start chain's centres drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.4))
-    pts = ws.points_mm
+    pts = ws.points_mm[:: max(1, len(ws.points_mm) // MAX_DRAWN)]  # every k-th: a light file
     for ax, (i, j), names in zip(
         axes, ((0, 1), (0, 2), (1, 2)), (("x", "y"), ("x", "z"), ("y", "z")), strict=True
     ):
-        ax.scatter(pts[:, i], pts[:, j], s=0.5, alpha=0.25, color="tab:blue", linewidths=0)
+        ax.scatter(pts[:, i], pts[:, j], s=0.8, alpha=0.3, color="tab:blue", linewidths=0)
         ax.plot(chain_mm[:, i], chain_mm[:, j], "o-", color="black", ms=4, lw=1.2)
         ax.set_xlabel(f"{names[0]} (mm)")
         ax.set_ylabel(f"{names[1]} (mm)")
@@ -96,7 +99,7 @@ def plot_chain_workspace(
     )
     fig.tight_layout()
     try:
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=90)
     finally:
         plt.close(fig)
     return path
