@@ -39,7 +39,7 @@ from planner.reach_limits import binding_limit, reach_bound_mm, top_module
 from planner.reach_target import ReachTarget, TargetError, reach_residual, target_error
 from planner.sampling import densify, timed, verify
 from planner.space import MotionSpace
-from planner.transition import plan_densified
+from planner.transition import drop_parted, plan_densified
 from planner.validation import configuration_problems
 from topology.configuration import Configuration
 from topology.errors import InputError, InvalidProblem, NoPlanFound, PathPlanningError
@@ -342,7 +342,12 @@ def reach(
         configuration = state.configuration.with_joint_states(
             state.model.slg_of(space.poses(path[-1]))
         )
-        state = PlanState(configuration, state.touching)
+        parted = drop_parted(PlanState(configuration, state.touching))
+        if parted is None:
+            raise NoPlanFound(
+                f"target {index}: the motion leaves released faces neither touching nor clear"
+            )
+        state = parted
         _, conn_T = state.model.frames(state.poses)
         err = target_error(conn_T[end], target)
         reached.append(
