@@ -42,7 +42,13 @@ from planner.space import MotionSpace
 from planner.transition import drop_parted, plan_densified
 from planner.validation import configuration_problems
 from topology.configuration import Configuration
-from topology.errors import InputError, InvalidProblem, NoPlanFound, PathPlanningError
+from topology.errors import (
+    InputError,
+    InvalidProblem,
+    NoPlanFound,
+    PathPlanningError,
+    TargetUnreachable,
+)
 from topology.plan import GoalMatch, PlanDocument
 
 __all__ = [
@@ -57,26 +63,6 @@ __all__ = [
 #: Inverse-kinematics effort of one target: more and wider starts than a transition's
 #: face alignment (a target may lie far from the start), no giving up early.
 REACH_IK = IkOptions(starts=12, max_nfev=60, spread_rad=1.2, give_up_after=12)
-
-
-class TargetUnreachable(NoPlanFound):
-    """No valid joint state puts the connector at the target.
-
-    Attributes:
-        index: which target (0 for a single one).
-        best: the error of the nearest valid-looking state found.
-        binding: the limit that held the connector back, in words.
-    """
-
-    code = "target_unreachable"
-
-    def __init__(self, message: str, *, index: int, best: TargetError, binding: str) -> None:
-        super().__init__(message)
-        self.index, self.best, self.binding = index, best, binding
-        self.problems = [
-            f"targets[{index}]: best reach {best.position_mm:.1f} mm and "
-            f"{np.degrees(max(best.axis_rad, best.x_rad)):.1f} deg away; bound by {binding}"
-        ]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -232,7 +218,8 @@ def _solve(
         )
         + f"; bound by {binding}",
         index=index,
-        best=best,
+        position_mm=best.position_mm,
+        angle_rad=max(best.axis_rad, best.x_rad),
         binding=binding,
     )
 
@@ -270,7 +257,8 @@ def _too_far(space: MotionSpace, end: tuple[int, int], target: ReachTarget, inde
             f"target {index}: connector {_name(space, end)} cannot reach it; it is "
             f"{distance - bound:.1f} mm beyond reach; bound by {binding}",
             index=index,
-            best=replace(now, position_mm=distance - bound),
+            position_mm=distance - bound,
+            angle_rad=max(now.axis_rad, now.x_rad),
             binding=binding,
         )
 

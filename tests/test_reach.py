@@ -16,12 +16,12 @@ from api.cli.configfile import read_configuration
 from kinematics.assembly import forward_kinematics
 from kinematics.constants import CONNECTOR_INDEX
 from kinematics.replay import replay
-from planner.reach import ReachOptions, ReachProblem, TargetUnreachable, reach
+from planner.reach import ReachOptions, ReachProblem, reach
 from planner.reach_sampling import chain_workspace, reachable_targets
 from planner.reach_target import ReachTarget
 from topology.convert import configuration_from_document
 from topology.document import document_from_data
-from topology.errors import InputError, InvalidProblem
+from topology.errors import InputError, InvalidProblem, TargetUnreachable
 from topology.plan import PlanDocument
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -90,7 +90,7 @@ def test_a_target_beyond_the_chain_is_refused_with_the_distance_and_the_length()
         reach(start, "m4", "C", [far])
     text = str(err.value)
     assert "mm beyond reach" in text and "the chain's length" in text
-    assert err.value.best.position_mm > 500.0  # 1500 mm away, 7 L = 688 mm reach
+    assert err.value.position_mm > 500.0  # 1500 mm away, 7 L = 688 mm reach
     assert err.value.problems and "targets[0]" in err.value.problems[0]
 
 
@@ -100,7 +100,7 @@ def test_a_target_under_the_base_is_bound_by_the_base_plane() -> None:
     with pytest.raises(TargetUnreachable) as err:
         reach(start, "m4", "C", [under], ReachOptions(time_limit_s=60.0))
     assert "base plane" in err.value.binding
-    assert err.value.best.position_mm > 1.0  # the nearest state is not there
+    assert err.value.position_mm > 1.0  # the nearest state is not there
 
 
 def test_bad_connectors_are_named() -> None:

@@ -18,6 +18,7 @@ translated once, at the edge that meets them, with ``raise X from exc``.
     ├── PlanningError               the planner could not deliver a plan
     │   ├── InvalidProblem          start or goal invalid, module counts differ
     │   ├── NoPlanFound             the search space within the limits holds no plan
+    │   │   └── TargetUnreachable   no valid joint state puts a connector at a target
     │   ├── PlanningTimeout         the time limit ran out
     │   ├── PlanningCancelled       cancelled by the caller
     │   └── PathPlanningError       OMPL found no collision-free path for a motion
@@ -34,6 +35,8 @@ translated once, at the edge that meets them, with ``raise X from exc``.
 """
 
 from __future__ import annotations
+
+import math
 
 __all__ = [
     "BridgeError",
@@ -60,6 +63,7 @@ __all__ = [
     "ReplayError",
     "SensorFault",
     "StructureError",
+    "TargetUnreachable",
     "VersionMismatch",
 ]
 
@@ -124,6 +128,24 @@ class InvalidProblem(PlanningError):
 
 class NoPlanFound(PlanningError):
     code = "no_plan"
+
+
+class TargetUnreachable(NoPlanFound):
+    """A connector cannot reach target ``index`` of a motion: the nearest state found
+    is ``position_mm`` and ``angle_rad`` away; ``binding`` names the limit that held it."""
+
+    code = "target_unreachable"
+
+    def __init__(
+        self, message: str, *, index: int, position_mm: float, angle_rad: float, binding: str
+    ) -> None:
+        super().__init__(message)
+        self.index, self.binding = index, binding
+        self.position_mm, self.angle_rad = position_mm, angle_rad
+        self.problems: list[str] = [
+            f"targets[{index}]: best reach {position_mm:.1f} mm and "
+            f"{math.degrees(angle_rad):.1f} deg away; bound by {binding}"
+        ]
 
 
 class PlanningTimeout(PlanningError):
