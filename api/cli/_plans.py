@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from kinematics.replay.report import ReplayReport, Violation
 from topology.errors import InputError
 from topology.plan import ConnectionChange, PlanDocument
 
-__all__ = ["console", "print_report", "read_plan", "step_table"]
+__all__ = ["console", "print_report", "read_plan", "step_table", "write_plan"]
 
 
 def console() -> Console:
@@ -96,3 +97,16 @@ def step_table(plan: PlanDocument, report: ReplayReport, *, title: str = "") -> 
             verdict,
         )
     return table
+
+
+def write_plan(path: str, document: PlanDocument) -> None:
+    """Write a plan document as JSON.
+
+    Raises:
+        InputError: the file cannot be written.
+    """
+    text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"
+    try:
+        Path(path).write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"plan {path}: cannot write ({exc.strerror or exc})") from exc

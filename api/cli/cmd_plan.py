@@ -10,11 +10,10 @@ or no plan exists within the limits; 2 when an input cannot be read or parsed.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
 from typing import Any
 
+from api.cli._plans import write_plan
 from api.cli.configfile import read_document
 from topology.configuration import Configuration
 from topology.convert import configuration_from_document
@@ -135,11 +134,7 @@ def run(args: argparse.Namespace) -> int:
     }
     options = PlanOptions(**{name: value for name, value in given.items() if value is not None})
     document = plan_to_goal(start, goal, options)
-    text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"
-    try:
-        Path(args.output).write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"plan {args.output}: cannot write ({exc.strerror or exc})") from exc
+    write_plan(args.output, document)
     stats = document.stats
     claim = document.goal_match or GoalMatch(
         match=options.match, joint_states=list(options.goal_joint_states)

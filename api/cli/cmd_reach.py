@@ -11,13 +11,13 @@ read or an argument is malformed.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
 
 from api.cli._common import read_json_text
+from api.cli._plans import write_plan
 from api.cli.cmd_plan import read_configuration
 from api.motions import parse_end, run_reach, target_from_data, targets_from_data
 from topology.errors import InputError
@@ -116,11 +116,7 @@ def run(args: argparse.Namespace) -> int:
         "ompl_planner": args.ompl_planner,
     }
     document = run_reach(start, args.end, targets, options)
-    text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"
-    try:
-        Path(args.output).write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"plan {args.output}: cannot write ({exc.strerror or exc})") from exc
+    write_plan(args.output, document)
     stats = document.stats
     end = document.steps[-1].waypoints[-1].t_s if document.steps else 0.0
     far_mm = max(r["position_mm"] for r in stats["reach"])
