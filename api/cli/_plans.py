@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from topology.errors import InputError
 from topology.plan import ConnectionChange, PlanDocument
 from topology.units import rad_to_deg
 
-__all__ = ["console", "print_report", "read_plan", "step_table"]
+__all__ = ["console", "print_report", "read_plan", "step_table", "write_plan"]
 
 
 def console() -> Console:
@@ -125,3 +126,16 @@ def _margin_cells(margins: StepMargins | None) -> tuple[str, str, str, str]:
     if r is not None and r.limit is not None:
         rate = f"{rad_to_deg(r.value):.1f}/{rad_to_deg(r.limit):.0f}"
     return bodies, angles[0], angles[1], rate
+
+
+def write_plan(path: str, document: PlanDocument) -> None:
+    """Write a plan document as JSON.
+
+    Raises:
+        InputError: the file cannot be written.
+    """
+    text = json.dumps(document.model_dump(mode="json"), indent=1, allow_nan=False) + "\n"
+    try:
+        Path(path).write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"plan {path}: cannot write ({exc.strerror or exc})") from exc

@@ -32,6 +32,7 @@ from api.service.robot import RobotBackend
 from api.service.routes import (
     configurations,
     executions,
+    motions,
     operator,
     plans,
     realize,
@@ -88,7 +89,16 @@ def create_app(
     app.state.service = None
     app.state.startup_error = None
     install_problem_handlers(app)
-    for module in (configurations, realize, plans, executions, recordings, system, operator):
+    for module in (
+        configurations,
+        realize,
+        plans,
+        motions,
+        executions,
+        recordings,
+        system,
+        operator,
+    ):
         app.include_router(module.router)
     app.add_middleware(IdempotencyMiddleware, store=lambda: _store_of(app))
     app.add_middleware(RequestGuard, allowed_hosts=settings.host_allowlist())
