@@ -12,6 +12,14 @@ step could not be executed: start mismatch, stalled motor, sensor failure, time
 limit, refused command), ``aborted`` (the caller cancelled or stopped it),
 ``interrupted`` (a link was lost, a device rebooted or its dead-man tripped: what
 the robot did after the last journal entry is unknown).
+
+Every journal entry goes through one function, :meth:`PlanExecutor._record`; it hands
+the entry to ``on_event`` and to every listener added with
+:meth:`PlanExecutor.add_listener` (a recorder, a persister), in that order.
+
+``run(resume=...)`` goes on from a :class:`~hw_bridge.resume.ResumePoint` (the last
+confirmed state of an earlier run's journal) after checking that the robot measures
+what the plan has there.
 """
 
 from __future__ import annotations
@@ -46,6 +54,7 @@ from .connectors import ConnectorTimes, run_connector_sequence
 from .control import StopRequested, read_all
 from .hapid import DEFAULT_HAPID, HapidSettings, local_input_for, slgs_of_connector
 from .plan_input import ExecutablePlan
+from .resume import ResumePoint, nearest_waypoint, resume_problems
 from .stream import DEFAULT_STREAM, ModuleStream, StreamSettings, stream_motion
 from .transport import Clock, RealClock
 
@@ -158,6 +167,11 @@ class PlanExecutor:
         self._estop = threading.Event()
         self._last: dict[str, Reading] = {}
         self._t0 = self.clock.now()
+        self._listeners: list[Callable[[JournalEntry], None]] = []
+
+    def add_listener(self, listener: Callable[[JournalEntry], None]) -> None:
+        """Also hand every journal entry to ``listener`` (after ``on_event``)."""
+        self._listeners.append(listener)
 
     # ------------------------------------------------------------ control
     def cancel(self) -> None:
@@ -176,18 +190,24 @@ class PlanExecutor:
         return self._stop_reason
 
     # ---------------------------------------------------------------- run
-    def run(self) -> ExecutionResult:
-        """Execute the whole plan; never raises for a robot failure (see the status)."""
+    def run(self, resume: ResumePoint | None = None) -> ExecutionResult:
+        """Execute the whole plan, or the rest of it from ``resume``; never raises for
+        a robot failure (see the status)."""
         self.status = ExecutionStatus.RUNNING
         self._t0 = self.clock.now()
         self._record(
             "started", None, modules=list(self.plan.module_ids), steps=len(self.plan.steps)
         )
         error: str | None = None
+        first = 0 if resume is None else resume.step
+        self.steps_done = first
         try:
-            self._check_start()
-            for i, step in enumerate(self.plan.steps):
-                self._run_step(i, step)
+            if resume is None:
+                self._check_start()
+            else:
+                self._check_resume(resume)
+            for i in range(first, len(self.plan.steps)):
+                self._run_step(i, self.plan.steps[i], resume if i == first else None)
                 self.steps_done = i + 1
             self.status = ExecutionStatus.SUCCEEDED
         except StopRequested as exc:
@@ -223,18 +243,29 @@ class PlanExecutor:
             for client in self.clients.values():
                 with contextlib.suppress(BridgeError):
                     client.all_off()
-        with contextlib.suppress(BridgeError):  # else the last confirmed readings stay
-            self._last.update(read_all(self.clients))
         detail: dict[str, Any] = {"status": self.status.value, "steps_done": self.steps_done}
         if error is not None:
             detail["error"] = error
+        fresh: set[str] = set()
+        for mid, client in self.clients.items():  # each module alone: one lost link
+            with contextlib.suppress(BridgeError):  # keeps its last confirmed reading
+                self._last[mid] = client.read()
+                fresh.add(mid)
+        detail["slg_deg"] = self._measured()
+        detail["connectors"] = self._connectors()
+        stale = sorted(set(self.clients) - fresh)
+        if stale:
+            detail["not_read"] = stale
         self._record("finished", None, **detail)
 
     def _record(self, event: str, step: int | None, **detail: Any) -> None:
+        """The one way into the journal: every entry, then its listeners."""
         entry = JournalEntry(len(self.journal), self.clock.now() - self._t0, event, step, detail)
         self.journal.append(entry)
         if self.on_event is not None:
             self.on_event(entry)
+        for listener in self._listeners:
+            listener(entry)
 
     # -------------------------------------------------------------- steps
     def _read_plausible(self) -> dict[str, Reading]:
@@ -246,8 +277,18 @@ class PlanExecutor:
             readings = read_all(self.clients)
         return readings
 
+    def _require_no_faults(self) -> None:
+        latched = {mid: r.faults for mid, r in self._last.items() if r.faults != Fault.NONE}
+        if latched:
+            raise ExecutionError(
+                "latched faults: "
+                + "; ".join(f"{mid}: {f!r}" for mid, f in sorted(latched.items()))
+                + " (clear them explicitly: `modur hw clear-faults` or POST /robot/clear-faults)"
+            )
+
     def _check_start(self) -> None:
         self._last = self._read_plausible()
+        self._require_no_faults()
         problems = []
         for mid, start in self.plan.start_slg_rad().items():
             reading = self._last[mid]
@@ -264,26 +305,87 @@ class PlanExecutor:
             )
         self._record("start_checked", None, slg_deg=self._measured())
 
-    def _run_step(self, i: int, step: PlanStep) -> None:
+    def _check_resume(self, point: ResumePoint) -> None:
+        """The measured state against the plan's at ``point`` (:func:`resume_problems`)."""
+        self._last = self._read_plausible()
+        self._require_no_faults()
+        for reading in self._last.values():
+            reading.require_sensors(range(6))
+        problems = resume_problems(self.plan, point, self._last, self.settings.start_tolerance_rad)
+        if problems:
+            raise ExecutionError(
+                f"the robot is not where the journal left it (step {point.step}): "
+                + "; ".join(problems)
+            )
+        self._record(
+            "resumed",
+            None,
+            **point.to_json(),
+            slg_deg=self._measured(),
+            connectors=self._connectors(),
+        )
+
+    def _run_step(self, i: int, step: PlanStep, resume: ResumePoint | None = None) -> None:
         self._record(
             "step_started",
             i,
             kind=step.kind,
             control=step.control,
             modules=sorted(self._moving(step)),
+            **({} if resume is None else {"resumed": True}),
         )
+        if resume is None or not resume.motion_done:
+            self._run_motion(i, step, resumed=resume is not None)
+        times = self.settings.connector_times
+        if step.connect is not None and (resume is None or not resume.locked):
+            targets = list(zip(step.connect.modules, step.connect.connectors, strict=True))
+            change = {"modules": step.connect.modules, "connectors": step.connect.connectors}
+            self._record("lock_started", i, **change)
+            run_connector_sequence(
+                self.clients,
+                targets,
+                "lock",
+                clock=self.clock,
+                times=times,
+                should_stop=self._should_stop,
+            )
+            self._record("locked", i, **change, deflection_deg=step.connect.deflection_deg)
+            self._record("connected", i, **change, deflection_deg=step.connect.deflection_deg)
+        if step.release is not None and (resume is None or not resume.released):
+            targets = list(zip(step.release.modules, step.release.connectors, strict=True))
+            change = {"modules": step.release.modules, "connectors": step.release.connectors}
+            self._record("release_started", i, **change)
+            run_connector_sequence(
+                self.clients,
+                targets,
+                "release",
+                clock=self.clock,
+                times=times,
+                should_stop=self._should_stop,
+            )
+            self._record("released", i, **change)
+        self._record("step_succeeded", i)
+
+    def _run_motion(self, i: int, step: PlanStep, *, resumed: bool) -> None:
         connectors = self._local_connectors(step) if step.control == "local" else {}
         n = len(step.waypoints)
         moving = sorted(self._moving(step))
         self._last = self._read_plausible()  # also the modules' clocks, for the schedule
         t_start = self.clock.now() + self.settings.stream.lead_s
-        streams = {}
-        for mid in moving:
-            goals = [
+        all_goals = {
+            mid: [
                 deg_to_rad(np.array(w.slg_deg[mid], dtype=float))
                 for w in step.waypoints
                 if mid in w.slg_deg
             ]
+            for mid in moving
+        }
+        # a resumed motion goes on from the waypoint nearest to where the robot is
+        skip = nearest_waypoint({m: self._last[m].slg_rad for m in moving}, all_goals)
+        skip = skip if resumed else 0
+        streams = {}
+        for mid in moving:
+            goals = all_goals[mid][skip:] or all_goals[mid][-1:]
             fitted = self.clients[mid].fitted[:6]
             connector = connectors.get(mid)
             slgs = range(6) if connector is None else slgs_of_connector(connector)
@@ -303,7 +405,7 @@ class PlanExecutor:
 
         def tick(readings: dict[str, Reading]) -> None:
             waypoint = min((st.waypoint for st in streams.values()), default=0)
-            self._tick(readings, step=i, waypoint=waypoint, of=n)
+            self._tick(readings, step=i, waypoint=waypoint + skip, of=n)
 
         stream_motion(
             self.clients,
@@ -318,39 +420,8 @@ class PlanExecutor:
             i,
             slg_deg=self._measured(set(moving)),
             unfold_rms_deg=self._unfold(set(moving)),
+            **({"from_waypoint": skip} if resumed else {}),
         )
-        times = self.settings.connector_times
-        if step.connect is not None:
-            targets = list(zip(step.connect.modules, step.connect.connectors, strict=True))
-            run_connector_sequence(
-                self.clients,
-                targets,
-                "lock",
-                clock=self.clock,
-                times=times,
-                should_stop=self._should_stop,
-            )
-            self._record(
-                "connected",
-                i,
-                modules=step.connect.modules,
-                connectors=step.connect.connectors,
-                deflection_deg=step.connect.deflection_deg,
-            )
-        if step.release is not None:
-            targets = list(zip(step.release.modules, step.release.connectors, strict=True))
-            run_connector_sequence(
-                self.clients,
-                targets,
-                "release",
-                clock=self.clock,
-                times=times,
-                should_stop=self._should_stop,
-            )
-            self._record(
-                "released", i, modules=step.release.modules, connectors=step.release.connectors
-            )
-        self._record("step_succeeded", i)
 
     def _tick(self, readings: dict[str, Reading], step: int, waypoint: int, of: int) -> None:
         self._last = readings
@@ -394,6 +465,14 @@ class PlanExecutor:
             rms = float(estimate_unfold_error(slg).rms_rad) if np.isfinite(slg).all() else None
             out[mid] = None if rms is None else round(float(np.degrees(rms)), 4)
         return out
+
+    def _connectors(self) -> dict[str, dict[str, str]]:
+        """Each module's connector phases as its device last reported them (``locked``,
+        ``released``, ``idle``: no sequence since the device started, ...)."""
+        return {
+            mid: {c: p.name.lower() for c, p in zip("ABCD", r.phases, strict=False)}
+            for mid, r in sorted(self._last.items())
+        }
 
     def _measured(self, only: set[str] | None = None) -> dict[str, list[float | None]]:
         return {

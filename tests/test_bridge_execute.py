@@ -47,7 +47,10 @@ def test_transition_connects_then_releases_and_the_journal_says_so() -> None:
         "step_succeeded",
         "step_started",
         "motion_done",
+        "lock_started",
+        "locked",
         "connected",
+        "release_started",
         "released",
         "step_succeeded",
         "finished",
@@ -55,7 +58,7 @@ def test_transition_connects_then_releases_and_the_journal_says_so() -> None:
     assert seen == result.journal  # the caller saw every entry as it was made
     unfold = result.journal[3].detail["unfold_rms_deg"]  # delta_e from the redundancy
     assert sorted(unfold) == ["m1", "m2", "m3"] and all(0 <= x < 9 for x in unfold.values())
-    connected = result.journal[7]
+    connected = result.journal[9]
     assert connected.detail["modules"] == ["m3", "m2"] and connected.detail["connectors"] == [
         "C",
         "B",
@@ -63,6 +66,11 @@ def test_transition_connects_then_releases_and_the_journal_says_so() -> None:
     hooks = {m: e.mechanics.hooks for m, e in engines.items()}
     assert hooks["m3"][2] == 1.0 and hooks["m2"][1] == 1.0  # C of m3, B of m2 locked
     assert hooks["m3"][3] == 0.0 and hooks["m1"][2] == 0.0  # D of m3, C of m1 released
+    finished = result.journal[-1].detail
+    assert sorted(finished["slg_deg"]) == ["m1", "m2", "m3"]  # measured, deg
+    assert all(len(a) == 6 for a in finished["slg_deg"].values())
+    assert finished["connectors"]["m3"]["C"] == "locked"
+    assert finished["connectors"]["m3"]["D"] == "released"
     doc = result.to_json()
     assert set(doc) >= {"status", "steps_done", "final_slg_deg", "error"}
     json.dumps(doc)
