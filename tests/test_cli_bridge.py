@@ -8,6 +8,7 @@ import select
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -111,3 +112,51 @@ def test_experiment_helix_json(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     assert [r["redundant"] for r in runs] == [False]
     assert runs[0]["goals"] == 50 and runs[0]["rmse_deg"] > 1.0
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _wait_for_entry(journal: Path, event: str, step: int, proc: subprocess.Popen[str]) -> None:
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if journal.exists():
+            entries = [json.loads(x) for x in journal.read_text().splitlines() if x.strip()]
+            if any(e["event"] == event and e["step"] == step for e in entries):
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"no {event} of step {step} in the journal")
+
+
+def test_execute_resume_goes_on_from_an_interrupted_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps(rotation_plan(("m1",))))
+    journal = tmp_path / "journal.jsonl"
+    proc = subprocess.Popen(
+        [*MODUR, "execute", str(plan), "--journal", str(journal)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        _wait_for_entry(journal, "step_started", 1, proc)
+        proc.send_signal(signal.SIGINT)  # the operator's stop, in the middle of step 1
+        assert proc.wait(timeout=30) == 1
+    finally:
+        proc.kill()
+        proc.wait()
+    first = [json.loads(x) for x in journal.read_text().splitlines()]
+    assert first[-1]["event"] == "finished" and first[-1]["status"] == "aborted"
+    assert first[-1]["steps_done"] == 1 and len(first[-1]["slg_deg"]["m1"]) == 6
+    assert (
+        main(["execute", str(plan), "--resume", str(journal), "--journal", str(journal), "--json"])
+        == 0
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "succeeded" and out["steps_done"] == 2, out
+    entries = [json.loads(x) for x in journal.read_text().splitlines()][len(first) :]
+    assert [e["event"] for e in entries][:2] == ["started", "resumed"]
+    assert entries[1]["from_step"] == 1 and entries[1]["from"] == str(journal)
+    assert not any(e["step"] == 0 for e in entries)  # step 0 is not run again
+    # a finished plan has nothing left to resume
+    assert main(["execute", str(plan), "--resume", str(journal)]) == 1
+    assert "nothing to resume" in capsys.readouterr().err

@@ -4,6 +4,11 @@ Without ``--ports`` (and without ``address`` fields in the plan's start), every
 module of the plan is simulated on its own pseudo-terminal, calibrated at the plan's
 start shape. ``--json`` prints ``{"status", "steps_done", "final_slg_deg", "error"}``;
 the exit code is 0 only when the plan succeeded.
+
+``--resume JOURNAL`` goes on from the last state that journal confirmed (a step, and
+within it the motion, lock and release confirmed), after checking the robot measures
+what the plan has there; simulated modules then start where the journal last
+measured them, with the connectors the plan has locked there.
 """
 
 from __future__ import annotations
@@ -18,14 +23,18 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+
 from api.cli._common import print_json
 from hw_bridge.calibration import calibrate, load_calibrations
 from hw_bridge.client import ModuleClient
 from hw_bridge.discovery import open_link
 from hw_bridge.execute import ExecutionStatus, JournalEntry, PlanExecutor
 from hw_bridge.plan_input import ExecutablePlan, load_plan
+from hw_bridge.resume import ResumePoint, expected_state, last_measured, load_journal, resume_point
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from topology.errors import InputError
+from topology.units import deg_to_rad
 
 __all__ = ["parse_ports", "register", "run"]
 
@@ -36,6 +45,12 @@ def register(sub: Any) -> None:
     p.add_argument("--ports", help="module=PORT,... (default: simulated modules)")
     p.add_argument("--calibration", type=Path, help="calibration file of the real modules")
     p.add_argument("--journal", type=Path, help="append every journal entry here (JSON lines)")
+    p.add_argument(
+        "--resume",
+        type=Path,
+        metavar="JOURNAL",
+        help="go on from the last state this journal (of an earlier run) confirmed",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -74,9 +89,19 @@ def _real_clients(
 
 
 @contextmanager
-def _sim_clients(plan: ExecutablePlan) -> Iterator[dict[str, ModuleClient]]:
+def _sim_clients(
+    plan: ExecutablePlan, resume: tuple[ResumePoint, list[dict[str, Any]]] | None = None
+) -> Iterator[dict[str, ModuleClient]]:
     start = plan.start_slg_rad()
-    server = start_sim_server([SimModuleSpec(m, start[m]) for m in plan.module_ids])
+    locked: dict[str, set[int]] = {}
+    if resume is not None:  # where the journal left the robot
+        point, entries = resume
+        start.update({m: deg_to_rad(np.array(a)) for m, a in last_measured(entries).items()})
+        for mid, c in expected_state(plan, point).locked:
+            locked.setdefault(mid, set()).add("ABCD".index(c))
+    server = start_sim_server(
+        [SimModuleSpec(m, start[m], locked=frozenset(locked.get(m, ()))) for m in plan.module_ids]
+    )
     clients: dict[str, ModuleClient] = {}
     try:
         for mid in plan.module_ids:
@@ -103,15 +128,20 @@ def _journal_writer(stream: IO[str] | None) -> Any:
 def run(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan)
     ports = parse_ports(args.ports) if args.ports else plan.addresses()
+    resume = None
+    if args.resume is not None:
+        entries = load_journal(args.resume)
+        resume = (resume_point(plan, entries, source=str(args.resume)), entries)
     with ExitStack() as stack:
         journal = stack.enter_context(args.journal.open("a")) if args.journal else None
         if ports:
             clients = stack.enter_context(_real_clients(plan, ports, args.calibration))
         else:
-            clients = stack.enter_context(_sim_clients(plan))
+            clients = stack.enter_context(_sim_clients(plan, resume))
         executor = PlanExecutor(plan, clients, on_event=_journal_writer(journal))
+        point = None if resume is None else resume[0]
         worker_result: list[Any] = []
-        worker = threading.Thread(target=lambda: worker_result.append(executor.run()))
+        worker = threading.Thread(target=lambda: worker_result.append(executor.run(point)))
         previous = signal.signal(signal.SIGTERM, lambda *_: executor.estop())
         worker.start()
         try:
