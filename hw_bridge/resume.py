@@ -93,7 +93,9 @@ def load_journal(path: Path | str) -> list[dict[str, Any]]:
 def resume_point(
     plan: ExecutablePlan, entries: Sequence[Mapping[str, Any]], *, source: str | None = None
 ) -> ResumePoint:
-    """The last confirmed state of ``plan`` in ``entries`` (every run, in order).
+    """The last confirmed state of ``plan`` in ``entries`` (every run, in order; a run
+    that resumed another starts with a ``resumed`` entry carrying what that one had
+    confirmed, so the journal of the latest run is enough).
 
     Raises:
         ExecutionError: the journal is of another plan, is empty, or its plan has
@@ -113,6 +115,12 @@ def resume_point(
     done: set[int] = set()
     phases: dict[int, set[str]] = {}
     for e in entries:
+        if e.get("event") == "resumed" and isinstance(e.get("from_step"), int):
+            # a run that resumed another: what that one confirmed holds here too
+            first = int(e["from_step"])
+            done.update(range(first))
+            confirmed = {p for p in ("motion_done", "locked", "released") if e.get(p)}
+            phases.setdefault(first, set()).update(confirmed)
         step = e.get("step")
         if not isinstance(step, int):
             continue

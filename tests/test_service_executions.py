@@ -138,10 +138,31 @@ def test_estop_stops_everything(client: TestClient) -> None:
     assert body["stopped"] == ["M_C", "M_P", "M_R"] and body["failed"] == {}
     assert [location.rsplit("/", 1)[1]] == body["aborted_executions"]
     assert wait_final(client, location)["status"] == "aborted"
-    # the next execution clears the latched stop and runs
-    robot = client.get("/robot").json()["configuration"]
-    done = wait_final(client, _execute(client, _plan(client, robot, moved_goal(3.0))))
+    # the devices latched the stop: nothing runs until the operator clears it
+    robot = client.get("/robot").json()
+    assert robot["modules"]["M_C"]["faults"] == ["ESTOP"]
+    plan_id = _plan(client, robot["configuration"], moved_goal(3.0))
+    refused = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH)
+    assert refused.status_code == 409 and refused.json()["code"] == "faults_latched"
+    assert "module M_C: latched ESTOP" in refused.json()["detail"]
+    cleared = client.post("/robot/clear-faults", json={"modules": ["M_C"]}, headers=AUTH)
+    assert cleared.status_code == 200, cleared.text
+    assert cleared.json()["modules"]["M_C"] == {
+        "cleared": ["ESTOP"],
+        "remaining": [],
+        "error": None,
+    }
+    still = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH).json()
+    assert still["code"] == "faults_latched" and "M_C" not in still["detail"]  # M_P, M_R
+    assert client.post("/robot/clear-faults", headers=AUTH).status_code == 200  # every module
+    robot = client.get("/robot").json()
+    assert [len(c["modules"]) for c in robot["fault_clearings"]] == [1, 3]  # journalled
+    assert all(not m["faults"] for m in robot["modules"].values())
+    done = wait_final(client, _execute(client, plan_id))
     assert done["status"] == "succeeded", done["error"]
+    unknown = client.post("/robot/clear-faults", json={"modules": ["M_X"]}, headers=AUTH)
+    assert unknown.status_code == 409 and unknown.json()["code"] == "unknown_module"
+    assert unknown.headers["content-type"] == "application/problem+json"
 
 
 def test_concurrent_robot_reads_all_succeed(client: TestClient) -> None:
@@ -166,6 +187,7 @@ def test_an_emergency_stop_is_never_replayed(client: TestClient) -> None:
     second = client.post("/estop", headers=headers)
     assert first.status_code == second.status_code == 200
     assert "idempotent-replayed" not in second.headers
+    assert client.post("/robot/clear-faults", json={}, headers=AUTH).status_code == 200
     plan_id = _plan(client, paper_start(), moved_goal(3.0))
     keyed = {**AUTH, "Idempotency-Key": "run-once"}
     r1 = client.post("/executions", json={"plan_id": plan_id}, headers=keyed)
@@ -178,7 +200,11 @@ def test_an_emergency_stop_is_never_replayed(client: TestClient) -> None:
 def test_robot_routes_need_the_token(client: TestClient) -> None:
     plan_id = _plan(client, paper_start(), moved_goal(3.0))
     for headers in ({}, {"Authorization": "Bearer wrong-token"}, {"Authorization": "Basic eA=="}):
-        for path, body in (("/executions", {"plan_id": plan_id}), ("/estop", None)):
+        for path, body in (
+            ("/executions", {"plan_id": plan_id}),
+            ("/estop", None),
+            ("/robot/clear-faults", None),
+        ):
             r = client.post(path, json=body, headers={**headers, **JSON})
             assert r.status_code == 401, (path, headers)
             assert r.json()["code"] == "unauthorized"

@@ -67,12 +67,15 @@ def serve_bridge(conn: Connection, spec: BridgeSpec) -> None:
                 value: Any = robot.read()
             elif verb == "estop":
                 value = robot.estop()
+            elif verb == "clear_faults":
+                value = robot.clear_faults(args[0])
             else:
                 abort = aborts.setdefault(req, threading.Event())
                 value = robot.execute(
                     args[0],
                     on_step=lambda entry: send(req, "event", entry),
                     should_abort=abort.is_set,
+                    resume=args[1] if len(args) > 1 else None,
                 )
                 aborts.pop(req, None)
             send(req, "ok", value)
@@ -191,8 +194,8 @@ class BridgeProcess:
             raise value
         return value
 
-    def _call(self, verb: str) -> Any:
-        req, box = self._request(verb)
+    def _call(self, verb: str, *args: Any) -> Any:
+        req, box = self._request(verb, *args)
         kind, value = box.get()
         return self._finish(req, kind, value)
 
@@ -204,16 +207,21 @@ class BridgeProcess:
         result: dict[str, str | None] = self._call("estop")
         return result
 
+    def clear_faults(self, modules: list[str] | None = None) -> dict[str, dict[str, Any]]:
+        result: dict[str, dict[str, Any]] = self._call("clear_faults", modules)
+        return result
+
     def execute(
         self,
         plan: dict[str, Any],
         *,
         on_step: Callable[[dict[str, Any]], None],
         should_abort: Callable[[], bool],
+        resume: dict[str, Any] | None = None,
     ) -> ExecutionOutcome:
         """As :meth:`~api.service.bridge_robot.BridgeRobot.execute`; the journal
         entries arrive as they are made."""
-        req, box = self._request("execute", plan)
+        req, box = self._request("execute", plan, resume)
         aborted = False
         while True:
             try:

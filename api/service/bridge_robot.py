@@ -33,10 +33,11 @@ from api.service.settings import ServiceSettings
 from api.service.store import Store
 from hw_bridge.calibration import calibrate
 from hw_bridge.client import ModuleClient, Reading
-from hw_bridge.codes import SensorStatus
+from hw_bridge.codes import Fault, SensorStatus
 from hw_bridge.discovery import open_link
 from hw_bridge.execute import ExecutionSettings, JournalEntry, PlanExecutor
 from hw_bridge.plan_input import parse_plan
+from hw_bridge.resume import ResumePoint
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from hw_bridge.sim.server import SimServer
 from topology.errors import BridgeError, ModurError
@@ -64,7 +65,11 @@ def _reading(reading: Reading) -> ModuleReading:
     bad = [f"SLG {i} sensor {s.name}" for i, s in enumerate(reading.status) if s != SensorStatus.OK]
     faults = f"latched faults {reading.faults!r}" if reading.faults else None
     detail = "; ".join([*bad, *([faults] if faults else [])]) or None
-    return ModuleReading(slg_deg=angles, ok=not bad, detail=detail)
+    return ModuleReading(slg_deg=angles, ok=not bad, detail=detail, faults=_names(reading.faults))
+
+
+def _names(faults: Fault) -> tuple[str, ...]:
+    return tuple(f.name for f in Fault if f and f in faults and f.name)
 
 
 class BridgeRobot:
@@ -158,9 +163,21 @@ class BridgeRobot:
         *,
         on_step: Callable[[dict[str, Any]], None],
         should_abort: Callable[[], bool],
+        resume: dict[str, Any] | None = None,
     ) -> ExecutionOutcome:
-        """Run ``plan`` with the bridge's executor; every journal entry goes to ``on_step``."""
+        """Run ``plan`` (the rest of it from ``resume``) with the bridge's executor; every
+        journal entry goes to ``on_step``. Latched faults are not cleared here: only
+        :meth:`clear_faults` does (the executor refuses to start while one is latched)."""
         executable = parse_plan(plan, source="plan")
+        point = None
+        if resume is not None:
+            point = ResumePoint(
+                int(resume["from_step"]),
+                motion_done=bool(resume.get("motion_done")),
+                locked=bool(resume.get("locked")),
+                released=bool(resume.get("released")),
+                source=resume.get("from"),
+            )
         clients = {m: self._clients[m] for m in executable.module_ids}
 
         def on_event(entry: JournalEntry) -> None:
@@ -169,12 +186,9 @@ class BridgeRobot:
             on_step(data)
 
         executor = PlanExecutor(executable, clients, settings=self._settings, on_event=on_event)
-        with self._io:  # no read is in flight on these links from here on
-            for client in clients.values():
-                client.clear_faults()  # a previous emergency stop or dead-man trip
-            with self._lock:
-                for module_id in clients:
-                    self._running[module_id] = executor
+        with self._io, self._lock:  # no read is in flight on these links from here on
+            for module_id in clients:
+                self._running[module_id] = executor
 
         done = threading.Event()
         watcher = threading.Thread(
@@ -182,7 +196,7 @@ class BridgeRobot:
         )
         watcher.start()
         try:
-            result = executor.run()
+            result = executor.run(point)
         finally:
             done.set()
             watcher.join()
@@ -222,6 +236,33 @@ class BridgeRobot:
             for module_id, angles in measured.items():
                 ok = all(a is not None for a in angles)
                 self._last[module_id] = ModuleReading(slg_deg=tuple(angles), ok=ok)
+
+    # -------------------------------------------------------------- faults
+    def clear_faults(self, modules: list[str] | None = None) -> dict[str, dict[str, Any]]:
+        """CLEAR_FAULTS to every idle module named (all when None); a module in an
+        execution is left alone (its faults end that execution)."""
+        names = sorted(self._clients) if modules is None else modules
+        with self._lock:
+            busy = set(self._running)
+        out: dict[str, dict[str, Any]] = {}
+        with self._io:
+            for module_id in names:
+                client = self._clients[module_id]
+                if module_id in busy:
+                    out[module_id] = {"cleared": [], "remaining": [], "error": "in an execution"}
+                    continue
+                try:
+                    before = client.read().faults
+                    remaining = client.clear_faults()
+                except BridgeError as exc:
+                    out[module_id] = {"cleared": [], "remaining": [], "error": str(exc)}
+                    continue
+                out[module_id] = {
+                    "cleared": list(_names(before & ~remaining)),
+                    "remaining": list(_names(remaining)),
+                    "error": None,
+                }
+        return out
 
     # ------------------------------------------------------------ stopping
     def estop(self) -> dict[str, str | None]:

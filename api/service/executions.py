@@ -17,8 +17,10 @@ from typing import Any
 from api.service import core
 from api.service.events import EventHub
 from api.service.problems import ApiProblem, ProblemItem, item, not_found
+from api.service.resuming import expected_topology, measured_problems, resume_of
 from api.service.robot import ModuleReading, RobotBackend
 from api.service.store import Store
+from hw_bridge.resume import ResumePoint
 
 __all__ = ["SLG_NAMES", "ExecutionManager", "start_state_problems"]
 
@@ -26,6 +28,9 @@ _log = logging.getLogger("modur.service.executions")
 SLG_NAMES = ("AB", "AC", "AD", "BC", "BD", "CD")
 ROBOT_CONFIGURATION = "configuration"
 ROBOT_SLG = "slg_deg"
+ROBOT_FAULT_CLEARINGS = "fault_clearings"
+#: How many explicit fault clearings the robot's state keeps.
+FAULT_CLEARINGS_KEPT = 20
 #: How old a reading of the devices ``GET /robot`` may answer with (seconds).
 READING_MAX_AGE_S = 0.25
 
@@ -154,14 +159,29 @@ class ExecutionManager:
         return readings
 
     # ---------------------------------------------------------------- start
-    def start(self, plan_id: str) -> str:
-        """Check and start an execution of a succeeded plan; returns its id.
+    def start(self, plan_id: str | None, resume: str | None = None) -> str:
+        """Check and start an execution of a succeeded plan, or the rest of the plan
+        of the execution ``resume``; returns its id.
 
         Raises:
-            ApiProblem: no such plan (404), plan not succeeded, unknown or busy
-                modules, start state not matching the robot (409), devices not
-                reachable (503).
+            ApiProblem: no such plan or execution (404), plan not succeeded, another
+                plan than the resumed execution's, an execution that cannot be
+                resumed, unknown or busy modules, latched faults, start state not
+                matching the robot (409), devices not reachable (503).
         """
+        point: ResumePoint | None = None
+        resumed_row = None
+        if resume is not None:
+            resumed_row = self._store.get_execution(resume)
+            if resumed_row is None:
+                raise not_found("execution", resume)
+            if plan_id is not None and plan_id != resumed_row["plan_id"]:
+                raise ApiProblem(
+                    "plan_mismatch",
+                    f"execution {resume} ran plan {resumed_row['plan_id']}, not {plan_id}",
+                )
+            plan_id = resumed_row["plan_id"]
+        assert plan_id is not None
         plan_row = self._store.get_plan(plan_id)
         if plan_row is None:
             raise not_found("plan", plan_id)
@@ -170,6 +190,8 @@ class ExecutionManager:
                 "plan_not_succeeded", f"plan {plan_id} is {plan_row['status']}, not succeeded"
             )
         plan = plan_row["plan"]
+        if resumed_row is not None:
+            point = resume_of(resumed_row, plan)
         expected = core.slg_of(plan["start"])
         modules = sorted(expected)
         unknown = [m for m in modules if m not in self._robot.module_ids]
@@ -186,27 +208,33 @@ class ExecutionManager:
                     "module_busy",
                     "; ".join(f"module {m} is in execution {e}" for m, e in busy.items()),
                 )
-            self._check_start(plan, expected)
-            execution_id = self._store.create_execution(plan_id, modules, len(plan["steps"]))
+            self._check_start(plan, expected, point)
+            execution_id = self._store.create_execution(
+                plan_id, modules, len(plan["steps"]), steps_done=0 if point is None else point.step
+            )
             for m in modules:
                 self._busy[m] = execution_id
             self.version += 1
             self._abort[execution_id] = threading.Event()
             thread = threading.Thread(
-                target=self._run, args=(execution_id, plan), name=f"modur-{execution_id}"
+                target=self._run, args=(execution_id, plan, point), name=f"modur-{execution_id}"
             )
             self._threads[execution_id] = thread
         thread.start()
         return execution_id
 
-    def _check_start(self, plan: dict[str, Any], expected: dict[str, list[float]]) -> None:
+    def _check_start(
+        self, plan: dict[str, Any], expected: dict[str, list[float]], point: ResumePoint | None
+    ) -> None:
         robot_config = self._store.robot_value(ROBOT_CONFIGURATION)
+        start = plan["start"] if point is None else expected_topology(plan, point)
+        where = "start" if point is None else f"state at step {point.step}"
         if robot_config is not None:
-            differences = core.topology_differences(robot_config, plan["start"])
+            differences = core.topology_differences(robot_config, start)
             if differences:
                 raise ApiProblem(
                     "start_state_mismatch",
-                    "the plan's start topology is not the robot's (from its journal): "
+                    f"the plan's {where} topology is not the robot's (from its journal): "
                     + "; ".join(d.detail for d in differences[:5]),
                     errors=differences,
                 )
@@ -217,17 +245,34 @@ class ExecutionManager:
                 "robot_unavailable",
                 "; ".join(f"module {m}: {why}" for m, why in unreadable.items()),
             )
-        problems = start_state_problems(expected, readings, self._tolerance)
+        latched = {
+            m: ", ".join(r.faults)
+            for m, r in sorted(readings.items())
+            if m in expected and r.faults
+        }
+        if latched:
+            raise ApiProblem(
+                "faults_latched",
+                "; ".join(f"module {m}: latched {f}" for m, f in latched.items())
+                + ": clear them with POST /robot/clear-faults once their cause is removed",
+                errors=[item(["modules", m], f"latched {f}") for m, f in latched.items()],
+            )
+        if point is None:
+            problems = start_state_problems(expected, readings, self._tolerance)
+        else:
+            problems = measured_problems(plan, point, readings, self._tolerance)
         if problems:
             raise ApiProblem(
                 "start_state_mismatch",
-                "the robot is not in the plan's start state: "
+                f"the robot is not in the plan's {where}: "
                 + "; ".join(p.detail for p in problems[:5]),
                 errors=problems,
             )
 
     # ------------------------------------------------------------------ run
-    def _run(self, execution_id: str, plan: dict[str, Any]) -> None:
+    def _run(
+        self, execution_id: str, plan: dict[str, Any], point: ResumePoint | None = None
+    ) -> None:
         topic = f"execution:{execution_id}"
         abort = self._abort[execution_id]
         try:
@@ -235,14 +280,20 @@ class ExecutionManager:
                 self._store.set_execution_status(execution_id, "aborted")
                 return
             self._hub.notify(topic)
-            self._set_robot_value(ROBOT_CONFIGURATION, plan["start"])
+            if point is None:
+                self._set_robot_value(ROBOT_CONFIGURATION, plan["start"])
 
             def on_step(entry: dict[str, Any]) -> None:
                 self._store.journal_append(execution_id, entry)
                 self._follow_robot(entry)
                 self._hub.notify(topic)
 
-            outcome = self._robot.execute(plan, on_step=on_step, should_abort=abort.is_set)
+            outcome = self._robot.execute(
+                plan,
+                on_step=on_step,
+                should_abort=abort.is_set,
+                resume=None if point is None else point.to_json(),
+            )
             status: str = outcome.status
             error = outcome.error
             if status == "aborted" and self._stopping:
@@ -326,6 +377,44 @@ class ExecutionManager:
         stopped = sorted(m for m, why in result.items() if why is None)
         failed = {m: why for m, why in sorted(result.items()) if why is not None}
         return stopped, failed, aborted
+
+    # --------------------------------------------------------------- faults
+    def clear_faults(self, modules: list[str] | None) -> dict[str, Any]:
+        """The operator's explicit CLEAR_FAULTS (only this clears a latched fault):
+        to ``modules`` (every module when None), none of them in an execution.
+        Journalled in the robot's state (:data:`ROBOT_FAULT_CLEARINGS`).
+
+        Raises:
+            ApiProblem: an unknown module (409 unknown_module) or one in an execution
+                (409 module_busy).
+        """
+        known = self._robot.module_ids
+        if modules is not None:
+            unknown = sorted(set(modules) - set(known))
+            if unknown:
+                raise ApiProblem(
+                    "unknown_module",
+                    f"the robot has no module {', '.join(unknown)} "
+                    f"(robot: {', '.join(known) or 'none'})",
+                )
+        names = sorted(set(modules if modules is not None else known))
+        with self._lock:
+            busy = {m: self._busy[m] for m in names if m in self._busy}
+            if busy:
+                raise ApiProblem(
+                    "module_busy",
+                    "; ".join(f"module {m} is in execution {e}" for m, e in busy.items())
+                    + ": its faults end that execution; clear them after it",
+                )
+            result = self._robot.clear_faults(names)
+        entry = {"t": round(time.time(), 3), "modules": result}
+        log = list(self._store.robot_value(ROBOT_FAULT_CLEARINGS) or [])
+        self._set_robot_value(ROBOT_FAULT_CLEARINGS, [*log, entry][-FAULT_CLEARINGS_KEPT:])
+        self._latest = None  # the next GET /robot reads the devices again
+        return entry
+
+    def fault_clearings(self) -> list[dict[str, Any]]:
+        return list(self._store.robot_value(ROBOT_FAULT_CLEARINGS) or [])
 
     # ---------------------------------------------------------------- state
     def busy_modules(self) -> list[str]:

@@ -24,6 +24,8 @@ class ModuleReading:
     slg_deg: tuple[float | None, ...] | None
     ok: bool
     detail: str | None = None
+    faults: tuple[str, ...] = ()
+    """The faults the module has latched (``ESTOP``, ``DEADMAN``, ``STALL``, ``SENSOR``)."""
 
 
 @dataclass(frozen=True)
@@ -55,10 +57,16 @@ class RobotBackend(Protocol):
         *,
         on_step: Callable[[dict[str, Any]], None],
         should_abort: Callable[[], bool],
+        resume: dict[str, Any] | None = None,
     ) -> ExecutionOutcome:
         """Run ``plan`` to its end (blocking), calling ``on_step`` with each confirmed
         step's journal entry (``"step"``: its index, plus what the bridge records) and
-        stopping every motor soon after ``should_abort`` turns true."""
+        stopping every motor soon after ``should_abort`` turns true. ``resume`` (a
+        :meth:`hw_bridge.resume.ResumePoint.to_json`) runs only the rest of the plan."""
+
+    def clear_faults(self, modules: list[str] | None = None) -> dict[str, dict[str, Any]]:
+        """CLEAR_FAULTS to ``modules`` (all when None): module id -> ``{"cleared":
+        [...], "remaining": [...], "error": None | why}``."""
 
     def estop(self) -> dict[str, str | None]:
         """Every relay of every module off now; module id -> ``None`` or why it failed."""

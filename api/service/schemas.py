@@ -19,6 +19,7 @@ from pydantic import (
     Strict,
     WithJsonSchema,
     field_validator,
+    model_validator,
 )
 
 from api.service.problems import Problem, ProblemItem
@@ -193,9 +194,38 @@ class ValidationPublic(BaseModel):
 
 
 class ExecutionRequest(_Request):
-    """``POST /executions``."""
+    """``POST /executions``: a plan to execute, or an execution to resume (its plan
+    from the last state its journal confirmed), or both when they agree."""
 
-    plan_id: str = Field(min_length=1, max_length=64)
+    plan_id: str | None = Field(default=None, min_length=1, max_length=64)
+    resume: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=64,
+        description="id of a failed, aborted or interrupted execution to go on with",
+    )
+
+    @model_validator(mode="after")
+    def _something(self) -> ExecutionRequest:
+        if self.plan_id is None and self.resume is None:
+            raise ValueError("give plan_id, resume, or both")
+        return self
+
+
+class ClearFaultsRequest(_Request):
+    """``POST /robot/clear-faults``: the modules to clear (all when omitted)."""
+
+    modules: list[str] | None = Field(default=None, min_length=1, max_length=64)
+
+
+class FaultsClearedPublic(BaseModel):
+    """What ``POST /robot/clear-faults`` did, per module (also kept in ``GET /robot``'s
+    ``fault_clearings``)."""
+
+    t: float = Field(description="when (seconds since the epoch)")
+    modules: dict[str, dict[str, Any]] = Field(
+        description='module id -> {"cleared": [...], "remaining": [...], "error": null | why}'
+    )
 
 
 class ExecutionPublic(BaseModel):
@@ -229,6 +259,7 @@ class ModuleReadingPublic(BaseModel):
     slg_deg: list[float | None] | None
     ok: bool
     detail: str | None = None
+    faults: list[str] = Field(default_factory=list, description="latched faults")
 
 
 class RobotPublic(BaseModel):
@@ -236,11 +267,15 @@ class RobotPublic(BaseModel):
 
     modules: dict[str, ModuleReadingPublic]
     configuration: ConfigurationDocument | None = Field(
-        description="topology from the execution journal, joint states as measured"
+        description="topology from the execution journal, joint states as measured "
+        "(snapped to the plan's state they are within the start tolerance of)"
     )
     topology_source: str
     last_execution: str | None
     busy_modules: list[str]
+    fault_clearings: list[FaultsClearedPublic] = Field(
+        default_factory=list, description="the last explicit fault clearings, oldest first"
+    )
 
 
 class HealthPublic(BaseModel):

@@ -261,14 +261,19 @@ class Store(StoreViews):
         return None if row is None else row[0]
 
     # ---------------------------------------------------------- executions
-    def create_execution(self, plan_id: str, modules: list[str], steps_total: int) -> str:
+    def create_execution(
+        self, plan_id: str, modules: list[str], steps_total: int, *, steps_done: int = 0
+    ) -> str:
+        """A queued execution; ``steps_done`` > 0 for one that resumes another there."""
         execution_id = new_id("exec")
         now = time.time()
+        last = steps_done - 1 if steps_done > 0 else None
         with self._tx() as c:
             c.execute(
                 "INSERT INTO executions (id, plan_id, status, modules, steps_total, "
-                "created_at, updated_at) VALUES (?, ?, 'queued', ?, ?, ?, ?)",
-                (execution_id, plan_id, _dumps(modules), steps_total, now, now),
+                "steps_done, last_confirmed_step, created_at, updated_at) "
+                "VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?)",
+                (execution_id, plan_id, _dumps(modules), steps_total, steps_done, last, now, now),
             )
             self._event(c, f"execution:{execution_id}", "status", {"status": "queued"})
         return execution_id

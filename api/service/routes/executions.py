@@ -4,14 +4,20 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Response, status
+from fastapi import APIRouter, Body, Header, Response, status
 from fastapi.responses import JSONResponse, StreamingResponse
 
 from api.service.context import EMPTY_BODY, Authorized, NoBody, Service, ServiceDep
 from api.service.events import final_status, sse_stream
 from api.service.problems import ApiProblem, not_found
 from api.service.routes.plans import _SSE_HEADERS, SSE_RESPONSE, AfterQuery, _event_id
-from api.service.schemas import ExecutionPublic, ExecutionRequest, StopPublic
+from api.service.schemas import (
+    ClearFaultsRequest,
+    ExecutionPublic,
+    ExecutionRequest,
+    FaultsClearedPublic,
+    StopPublic,
+)
 from api.service.store import EXECUTION_TERMINAL
 
 __all__ = ["router"]
@@ -48,8 +54,10 @@ def _public(row: dict[str, Any]) -> ExecutionPublic:
 def create_execution(
     request: ExecutionRequest, service: ServiceDep, response: Response
 ) -> ExecutionPublic:
-    """Execute a succeeded plan, after checking the robot is in its start state."""
-    execution_id = service.executions.start(request.plan_id)
+    """Execute a succeeded plan, after checking the robot is in its start state; or,
+    with ``resume``, the rest of an execution's plan from the last state its journal
+    confirmed, after checking the robot is there."""
+    execution_id = service.executions.start(request.plan_id, request.resume)
     response.headers["Location"] = f"/executions/{execution_id}"
     return _public(_row(service, execution_id))
 
@@ -124,3 +132,18 @@ def emergency_stop(service: ServiceDep) -> StopPublic:
     """Every relay of every module off, and every running execution aborted."""
     stopped, failed, aborted = service.executions.estop()
     return StopPublic(stopped=stopped, failed=failed, aborted_executions=aborted)
+
+
+@router.post(
+    "/robot/clear-faults",
+    response_model=FaultsClearedPublic,
+    dependencies=[Authorized],
+    responses={**_AUTH, **_CONFLICT, **_UNAVAILABLE},
+)
+def clear_faults(
+    service: ServiceDep, request: Annotated[ClearFaultsRequest | None, Body()] = None
+) -> FaultsClearedPublic:
+    """Clear the modules' latched faults (emergency stop, dead-man, stall, sensor): the
+    only thing that does. Only once the cause is removed; journalled in ``GET /robot``."""
+    modules = None if request is None else request.modules
+    return FaultsClearedPublic(**service.executions.clear_faults(modules))

@@ -41,7 +41,10 @@ async def get_robot(service: ServiceDep) -> Response:
     body = {  # RobotPublic's shape; the configuration is a checked document already
         "modules": {
             m: ModuleReadingPublic(
-                slg_deg=None if r.slg_deg is None else list(r.slg_deg), ok=r.ok, detail=r.detail
+                slg_deg=None if r.slg_deg is None else list(r.slg_deg),
+                ok=r.ok,
+                detail=r.detail,
+                faults=list(r.faults),
             ).model_dump()
             for m, r in sorted(readings.items())
         },
@@ -49,6 +52,7 @@ async def get_robot(service: ServiceDep) -> Response:
         "topology_source": "execution journal" if config is not None else "unknown",
         "last_execution": service.store.last_execution_id(),
         "busy_modules": service.executions.busy_modules(),
+        "fault_clearings": manager.fault_clearings(),
     }
     encoded = json.dumps(body, allow_nan=False).encode()
     if key is not None:
