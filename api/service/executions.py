@@ -16,9 +16,15 @@ from typing import Any
 
 from api.service import core
 from api.service.events import EventHub
-from api.service.problems import ApiProblem, ProblemItem, item, not_found
-from api.service.resuming import expected_topology, measured_problems, resume_of
+from api.service.problems import ApiProblem, item, not_found
+from api.service.resuming import (
+    expected_topology,
+    measured_problems,
+    resume_of,
+    start_state_problems,
+)
 from api.service.robot import ModuleReading, RobotBackend
+from api.service.robot_state import plan_states, rest_index, snap_measured
 from api.service.store import Store
 from hw_bridge.resume import ResumePoint
 
@@ -33,34 +39,6 @@ ROBOT_FAULT_CLEARINGS = "fault_clearings"
 FAULT_CLEARINGS_KEPT = 20
 #: How old a reading of the devices ``GET /robot`` may answer with (seconds).
 READING_MAX_AGE_S = 0.25
-
-
-def start_state_problems(
-    expected: dict[str, list[float]],
-    readings: dict[str, ModuleReading],
-    tolerance_deg: float,
-) -> list[ProblemItem]:
-    """Every SLG whose measured angle is not within ``tolerance_deg`` of ``expected``."""
-    out: list[ProblemItem] = []
-    for module_id, want in sorted(expected.items()):
-        reading = readings.get(module_id)
-        if reading is None or reading.slg_deg is None:
-            why = reading.detail if reading is not None else "no reading"
-            out.append(item(["modules", module_id], f"module {module_id}: not measured ({why})"))
-            continue
-        for k, (w, got) in enumerate(zip(want, reading.slg_deg, strict=True)):
-            where: list[str | int] = ["modules", module_id, "slg_deg", k]
-            if got is None:
-                out.append(item(where, f"module {module_id} SLG_{SLG_NAMES[k]}: sensor failed"))
-            elif abs(got - w) > tolerance_deg:
-                out.append(
-                    item(
-                        where,
-                        f"module {module_id} SLG_{SLG_NAMES[k]}: measured {got:.1f} deg, "
-                        f"plan starts at {w:.1f} deg (tolerance {tolerance_deg:g} deg)",
-                    )
-                )
-    return out
 
 
 class ExecutionManager:
@@ -88,6 +66,7 @@ class ExecutionManager:
         #: topology and angles in the store, executions started and ended).
         self.version = 0
         self._latest: tuple[float, dict[str, ModuleReading]] | None = None
+        self._plan_states: tuple[str, Any, list[dict[str, list[float]]]] | None = None
 
     # ------------------------------------------------------------- recovery
     def recover(self) -> list[str]:
@@ -422,7 +401,9 @@ class ExecutionManager:
             return sorted(self._busy)
 
     def robot_configuration(self, readings: dict[str, ModuleReading]) -> dict[str, Any] | None:
-        """The robot's topology from the journal, joint states as ``readings`` measure."""
+        """The robot's topology from the journal, joint states as ``readings`` measure,
+        snapped to the last execution plan's state they are within the start tolerance
+        of (:mod:`api.service.robot_state`)."""
         config = self._store.robot_value(ROBOT_CONFIGURATION)
         if config is None:
             return None
@@ -431,8 +412,30 @@ class ExecutionManager:
             angles = [x for x in (r.slg_deg or ()) if x is not None]
             if r.ok and len(angles) == len(SLG_NAMES):
                 measured[m] = angles
-        out: dict[str, Any] = core.with_slg(config, measured)
+        states, rest = self._last_plan_states()
+        snapped, _ = snap_measured(
+            measured, [core.slg_of(config), *states], self._tolerance, preferred=rest
+        )
+        out: dict[str, Any] = core.with_slg(config, snapped)
         return out
+
+    def _last_plan_states(self) -> tuple[list[dict[str, list[float]]], dict[str, Any] | None]:
+        """Every state of the last execution's plan (kept while it stays the last), and
+        the one where its journal last confirmed the robot at rest."""
+        execution_id = self._store.last_execution_id()
+        row = None if execution_id is None else self._store.get_execution(execution_id)
+        if row is None:
+            return [], None
+        cached = self._plan_states
+        if cached is None or cached[0] != row["plan_id"]:
+            plan_row = self._store.get_plan(row["plan_id"])
+            plan = None if plan_row is None else plan_row["plan"]
+            cached = (row["plan_id"], plan, [] if not plan else plan_states(plan))
+            self._plan_states = cached
+        _, plan, states = cached
+        if not plan or not states:
+            return [], None
+        return states, states[rest_index(plan, row["journal"])]
 
     def stop(self, timeout_s: float = 5.0) -> None:
         """At shutdown: abort running executions and wait for their threads."""

@@ -1,4 +1,7 @@
-"""Resuming an execution over HTTP: where it goes on, and whether the robot is there.
+"""Start checks of an execution over HTTP: a plan's start, or where a resumed one goes on.
+
+:func:`start_state_problems`: every measured SLG angle within the start tolerance of
+the plan's start.
 
 ``POST /executions`` with ``"resume": <execution id>`` continues the plan of that
 execution from the last state its journal confirmed (:func:`hw_bridge.resume.resume_point`;
@@ -24,7 +27,13 @@ from kinematics.constants import SLG_NAMES
 from topology.errors import ModurError
 from topology.units import deg_to_rad, rad_to_deg
 
-__all__ = ["RESUMABLE", "expected_topology", "measured_problems", "resume_of"]
+__all__ = [
+    "RESUMABLE",
+    "expected_topology",
+    "measured_problems",
+    "resume_of",
+    "start_state_problems",
+]
 
 #: The statuses an execution can be resumed from.
 RESUMABLE = ("failed", "aborted", "interrupted")
@@ -97,4 +106,32 @@ def measured_problems(
                     f"{diff[k]:.1f} deg from the plan at {where} (tolerance {tolerance_deg:g} deg)",
                 )
             )
+    return out
+
+
+def start_state_problems(
+    expected: dict[str, list[float]],
+    readings: dict[str, ModuleReading],
+    tolerance_deg: float,
+) -> list[ProblemItem]:
+    """Every SLG whose measured angle is not within ``tolerance_deg`` of ``expected``."""
+    out: list[ProblemItem] = []
+    for module_id, want in sorted(expected.items()):
+        reading = readings.get(module_id)
+        if reading is None or reading.slg_deg is None:
+            why = reading.detail if reading is not None else "no reading"
+            out.append(item(["modules", module_id], f"module {module_id}: not measured ({why})"))
+            continue
+        for k, (w, got) in enumerate(zip(want, reading.slg_deg, strict=True)):
+            where: list[str | int] = ["modules", module_id, "slg_deg", k]
+            if got is None:
+                out.append(item(where, f"module {module_id} SLG_{SLG_NAMES[k]}: sensor failed"))
+            elif abs(got - w) > tolerance_deg:
+                out.append(
+                    item(
+                        where,
+                        f"module {module_id} SLG_{SLG_NAMES[k]}: measured {got:.1f} deg, "
+                        f"plan starts at {w:.1f} deg (tolerance {tolerance_deg:g} deg)",
+                    )
+                )
     return out
