@@ -36,6 +36,7 @@ __all__ = [
     "NackReason",
     "ResetCause",
     "SensorStatus",
+    "fault_names",
     "payload_size_ok",
 ]
 
@@ -113,6 +114,11 @@ class Fault(enum.IntFlag):
 
 
 FAULTS_DEFINED = Fault.DEADMAN | Fault.ESTOP | Fault.STALL | Fault.SENSOR
+
+
+def fault_names(faults: Fault) -> tuple[str, ...]:
+    """``Fault.ESTOP | Fault.STALL`` -> ``("ESTOP", "STALL")`` (bit order)."""
+    return tuple(f.name for f in Fault if f and f in faults and f.name)
 
 
 class ResetCause(enum.IntFlag):

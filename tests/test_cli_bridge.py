@@ -17,8 +17,9 @@ import pytest
 from api.cli.main import main
 from hw_bridge.discovery import open_link
 from hw_bridge.messages import Ping
+from hw_bridge.sim.fleet import SimModuleSpec
 
-from .bridge_helpers import FAST
+from .bridge_helpers import FAST, sim_server
 from .bridge_plans import rotation_plan
 
 MODUR = [sys.executable, "-m", "api.cli.main"]
@@ -160,3 +161,28 @@ def test_execute_resume_goes_on_from_an_interrupted_run(
     # a finished plan has nothing left to resume
     assert main(["execute", str(plan), "--resume", str(journal)]) == 1
     assert "nothing to resume" in capsys.readouterr().err
+
+
+def test_hw_clear_faults_clears_what_is_latched_and_journals_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with sim_server([SimModuleSpec("m1"), SimModuleSpec("m2")]) as server:
+        ports = {m: server.modules[m].port for m in ("m1", "m2")}
+        with server.locked():
+            server.modules["m1"].auto_reset = False  # its faults outlive a reconnection
+        link = open_link(str(ports["m1"]), expect_id="m1", settings=FAST)
+        link.emergency_stop()  # latches ESTOP on m1
+        link.close()
+        journal = tmp_path / "journal.jsonl"
+        argv = ["hw", "clear-faults", "--ports", f"m1={ports['m1']},{ports['m2']}"]
+        assert main([*argv, "--json", "--journal", str(journal)]) == 0
+        out = json.loads(capsys.readouterr().out)["modules"]
+        assert "ESTOP" in out["m1"]["cleared"] and out["m1"]["remaining"] == []
+        assert out["m2"] == {"port": ports["m2"], "cleared": [], "remaining": []}
+        [entry] = [json.loads(x) for x in journal.read_text().splitlines()]
+        assert entry["event"] == "faults_cleared" and entry["modules"] == out
+        with server.locked():
+            assert server.modules["m1"].engine.latched == 0
+        # a port that reports another module is refused, naming the port
+        assert main(["hw", "clear-faults", "--ports", f"m2={ports['m1']}"]) == 1
+        assert f"--ports m2={ports['m1']}" in capsys.readouterr().err

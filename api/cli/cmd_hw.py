@@ -11,19 +11,29 @@ import json
 import signal
 import sys
 import threading
+import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from api.cli._common import print_json
-from hw_bridge.codes import SensorStatus
-from hw_bridge.discovery import discover
+from hw_bridge.client import ModuleClient
+from hw_bridge.codes import SensorStatus, fault_names
+from hw_bridge.discovery import candidate_ports, discover, open_link
 from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
 from kinematics.constants import SLG_NAMES, TABLE_I
-from topology.errors import InputError
+from topology.errors import BridgeError, InputError
 from topology.units import deg_to_rad, rad_to_deg
 
-__all__ = ["parse_faults", "parse_module_ids", "register", "run_discover", "run_sim"]
+__all__ = [
+    "parse_faults",
+    "parse_module_ids",
+    "register",
+    "run_clear_faults",
+    "run_discover",
+    "run_sim",
+]
 
 _FAULT_HELP = (
     "fault knob MODULE:KNOB[=VALUE], repeatable: drop=P, corrupt=P (both directions), "
@@ -52,6 +62,15 @@ def register(sub: Any) -> None:
     disc.add_argument("--ports", help="comma-separated ports (default: every likely port)")
     disc.add_argument("--json", action="store_true")
     disc.set_defaults(func=run_discover)
+    clear = hw_sub.add_parser(
+        "clear-faults", help="clear the latched faults of modules (an operator's decision)"
+    )
+    clear.add_argument(
+        "--ports", help="comma-separated PORT or MODULE=PORT (default: every likely port)"
+    )
+    clear.add_argument("--journal", type=Path, help="append what was cleared here (JSON lines)")
+    clear.add_argument("--json", action="store_true")
+    clear.set_defaults(func=run_clear_faults)
 
 
 def parse_module_ids(text: str, *, flag: str = "--modules") -> list[str]:
@@ -230,3 +249,40 @@ def run_discover(args: argparse.Namespace) -> int:
         if not found:
             print("no modules found", file=sys.stderr)
     return 0
+
+
+def run_clear_faults(args: argparse.Namespace) -> int:
+    """CLEAR_FAULTS to every module named; exit 0 when none has a fault left."""
+    items = parse_module_ids(args.ports, flag="--ports") if args.ports else candidate_ports()
+    results: dict[str, dict[str, Any]] = {}
+    for item in items:
+        expect, sep, port = item.partition("=")
+        port, expect_id = (port, expect) if sep else (item, None)
+        try:
+            link = open_link(port, expect_id=expect_id, keepalive=False)
+        except BridgeError as exc:
+            raise BridgeError(f"--ports {item}: {exc}") from exc
+        try:
+            client = ModuleClient(link)
+            before = client.read().faults
+            remaining = client.clear_faults()
+            results[client.module_id] = {
+                "port": port,
+                "cleared": list(fault_names(before & ~remaining)),
+                "remaining": list(fault_names(remaining)),
+            }
+        finally:
+            link.close()
+    if args.journal is not None:
+        entry = {"event": "faults_cleared", "t": round(time.time(), 3), "modules": results}
+        with args.journal.open("a", encoding="utf-8") as stream:
+            stream.write(json.dumps(entry) + "\n")
+    if args.json:
+        print_json({"modules": results})
+    else:
+        for mid, r in sorted(results.items()):
+            left = f"; still latched: {', '.join(r['remaining'])}" if r["remaining"] else ""
+            print(f"{mid}\t{r['port']}\tcleared: {', '.join(r['cleared']) or 'none'}{left}")
+        if not results:
+            print("no modules found", file=sys.stderr)
+    return 1 if any(r["remaining"] for r in results.values()) else 0

@@ -33,7 +33,7 @@ from api.service.settings import ServiceSettings
 from api.service.store import Store
 from hw_bridge.calibration import calibrate
 from hw_bridge.client import ModuleClient, Reading
-from hw_bridge.codes import Fault, SensorStatus
+from hw_bridge.codes import SensorStatus, fault_names
 from hw_bridge.discovery import open_link
 from hw_bridge.execute import ExecutionSettings, JournalEntry, PlanExecutor
 from hw_bridge.plan_input import parse_plan
@@ -65,11 +65,9 @@ def _reading(reading: Reading) -> ModuleReading:
     bad = [f"SLG {i} sensor {s.name}" for i, s in enumerate(reading.status) if s != SensorStatus.OK]
     faults = f"latched faults {reading.faults!r}" if reading.faults else None
     detail = "; ".join([*bad, *([faults] if faults else [])]) or None
-    return ModuleReading(slg_deg=angles, ok=not bad, detail=detail, faults=_names(reading.faults))
-
-
-def _names(faults: Fault) -> tuple[str, ...]:
-    return tuple(f.name for f in Fault if f and f in faults and f.name)
+    return ModuleReading(
+        slg_deg=angles, ok=not bad, detail=detail, faults=fault_names(reading.faults)
+    )
 
 
 class BridgeRobot:
@@ -258,8 +256,8 @@ class BridgeRobot:
                     out[module_id] = {"cleared": [], "remaining": [], "error": str(exc)}
                     continue
                 out[module_id] = {
-                    "cleared": list(_names(before & ~remaining)),
-                    "remaining": list(_names(remaining)),
+                    "cleared": list(fault_names(before & ~remaining)),
+                    "remaining": list(fault_names(remaining)),
                     "error": None,
                 }
         return out

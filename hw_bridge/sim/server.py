@@ -41,6 +41,9 @@ class SimModule:
     _client: socket.socket | None = None
     trickle: bool = False
     """Write replies one byte per system call (a fault-suite knob)."""
+    auto_reset: bool = True
+    """Opening the port resets the module (a Mega's DTR); False: a board without
+    auto-reset, whose latched faults survive the host reconnecting."""
 
     @property
     def tcp_url(self) -> str | None:
@@ -194,7 +197,8 @@ class SimServer:
             module._slave_open = True
             with contextlib.suppress(termios.error):
                 termios.tcflush(module._master, termios.TCIOFLUSH)
-            module.engine.reset(ResetCause.EXTERNAL, now)
+            if module.auto_reset:
+                module.engine.reset(ResetCause.EXTERNAL, now)
 
     def _service_read(self, module: SimModule, key: int | socket.socket, now: float) -> None:
         if key is module._listener:
@@ -206,7 +210,8 @@ class SimServer:
             client.setblocking(False)
             client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             module._client = client
-            module.engine.reset(ResetCause.EXTERNAL, now)
+            if module.auto_reset:
+                module.engine.reset(ResetCause.EXTERNAL, now)
             return
         data = self._read(module, key)
         if data:
