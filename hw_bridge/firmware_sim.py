@@ -34,6 +34,7 @@ from topology.errors import InputError, LinkError
 from topology.units import rad_to_deg
 
 from .channel_map import DEFAULT_CHANNEL_MAP_PATH, load_channel_map
+from .sim.mechanics import MODEL_PARAMS_PATH
 
 __all__ = [
     "FIRMWARE_DIR",
@@ -110,7 +111,15 @@ def build_firmware(
     with open(out / ".build-lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         result = subprocess.run(
-            ["make", "-s", "-C", str(firmware_dir), f"BUILD={out}", f"CHANNEL_MAP={cmap}"],
+            [
+                "make",
+                "-s",
+                "-C",
+                str(firmware_dir),
+                f"BUILD={out}",
+                f"CHANNEL_MAP={cmap}",
+                f"MODEL_PARAMS={MODEL_PARAMS_PATH}",
+            ],
             capture_output=True,
             text=True,
             check=False,

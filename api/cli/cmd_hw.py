@@ -1,7 +1,10 @@
 """``modur hw``: simulated modules on pseudo-terminals, and finding real ones.
 
 ``modur hw sim --modules m1,m2 [--json]`` prints ``{"ports": {"m1": "/dev/pts/N"}}``
-as its first line and serves until interrupted (Ctrl-C or SIGTERM).
+as its first line and serves until interrupted (Ctrl-C or SIGTERM); ``--start
+CONFIG.json`` starts every module of a configuration in its joint states with the
+hooks of its locked connections locked. ``modur hw clear-faults`` is the operator's
+explicit clearing of latched faults.
 """
 
 from __future__ import annotations
@@ -18,10 +21,11 @@ from typing import Any
 import numpy as np
 
 from api.cli._common import print_json
+from api.cli.configfile import read_document
 from hw_bridge.client import ModuleClient
 from hw_bridge.codes import SensorStatus, fault_names
 from hw_bridge.discovery import candidate_ports, discover, open_link
-from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
+from hw_bridge.sim.fleet import SimModuleSpec, locked_connectors, start_sim_server
 from kinematics.constants import SLG_NAMES, TABLE_I
 from topology.errors import BridgeError, InputError
 from topology.units import deg_to_rad, rad_to_deg
@@ -46,11 +50,22 @@ def register(sub: Any) -> None:
     hw = sub.add_parser("hw", help="simulated and real module hardware")
     hw_sub = hw.add_subparsers(dest="hw_command", metavar="ACTION", required=True)
     sim = hw_sub.add_parser("sim", help="serve simulated modules on pseudo-terminals")
-    sim.add_argument("--modules", required=True, help="comma-separated module ids")
+    sim.add_argument("--modules", help="comma-separated module ids (default: --start's)")
     sim.add_argument("--json", action="store_true", help="print only the JSON ports line")
     sim.add_argument("--tcp", action="store_true", help="also serve each module on TCP")
     sim.add_argument("--seed", type=int, default=0, help="noise and fault seed")
     sim.add_argument("--start-deg", metavar="A,B,..", help="six start SLG angles (deg)")
+    sim.add_argument(
+        "--start",
+        type=Path,
+        metavar="CONFIG.json",
+        help="start each module in this configuration's joint states and connector locks",
+    )
+    sim.add_argument(
+        "--no-auto-reset",
+        action="store_true",
+        help="opening a port does not reset the module (latched faults survive reconnecting)",
+    )
     sim.add_argument("--fault", action="append", default=[], metavar="M:KNOB", help=_FAULT_HELP)
     sim.add_argument(
         "--firmware",
@@ -150,23 +165,48 @@ def _start(text: str | None) -> np.ndarray | None:
     return deg_to_rad(np.array(values))
 
 
+def _start_states(
+    args: argparse.Namespace,
+) -> tuple[list[str], dict[str, list[float]], dict[str, frozenset[int]]]:
+    """Module ids, start angles (deg) and locked connectors from ``--modules``,
+    ``--start-deg`` and ``--start``."""
+    if args.start is not None and args.start_deg is not None:
+        raise InputError("--start and --start-deg: give one of them")
+    if args.start is None:
+        if args.modules is None:
+            raise InputError("--modules: required without --start")
+        ids = parse_module_ids(args.modules)
+        start = _start(args.start_deg)
+        angles = {} if start is None else {m: rad_to_deg(start).tolist() for m in ids}
+        return ids, angles, {}
+    doc = read_document(args.start).model_dump(mode="json")
+    have = {m["id"]: [float(a) for a in m["slg_deg"]] for m in doc["modules"]}
+    ids = parse_module_ids(args.modules) if args.modules else list(have)
+    missing = [m for m in ids if m not in have]
+    if missing:
+        raise InputError(f"--start {args.start}: no module {', '.join(missing)} in it")
+    return ids, {m: have[m] for m in ids}, locked_connectors(doc)
+
+
 def run_sim(args: argparse.Namespace) -> int:
-    ids = parse_module_ids(args.modules)
+    ids, start_deg, locked = _start_states(args)
     faults = parse_faults(args.fault, ids)
-    start = _start(args.start_deg)
     if args.firmware:
-        return _run_sim_firmware(args, ids, faults)
+        return _run_sim_firmware(args, ids, faults, start_deg, locked)
     specs = []
     for mid in ids:
         removed = faults.get(mid, {}).get("remove_motor")
         gone = frozenset({_slg_index(removed, mid)}) if removed else frozenset()
-        specs.append(SimModuleSpec(mid, start, removed=gone))
+        start = deg_to_rad(np.array(start_deg[mid])) if mid in start_deg else None
+        specs.append(SimModuleSpec(mid, start, removed=gone, locked=locked.get(mid, frozenset())))
     server = start_sim_server(specs, seed=args.seed, tcp=args.tcp)
     stop = threading.Event()
     try:
         with server.locked():
             for mid, knobs in faults.items():
                 _apply_faults(server.modules[mid].engine, knobs, mid)
+            for module in server.modules.values():
+                module.auto_reset = not args.no_auto_reset
         first: dict[str, Any] = {"ports": {m: server.modules[m].port for m in ids}}
         if args.tcp:
             first["tcp"] = {m: server.modules[m].tcp_url for m in ids}
@@ -190,12 +230,17 @@ def run_sim(args: argparse.Namespace) -> int:
 _FIRMWARE_KNOBS = {"stuck": "stuck {i}", "stall": "stall {i}", "sensor_fail": "sensor_fail {i}:2"}
 
 
-def _run_sim_firmware(args: argparse.Namespace, ids: list[str], faults: dict[str, Any]) -> int:
+def _run_sim_firmware(
+    args: argparse.Namespace,
+    ids: list[str],
+    faults: dict[str, Any],
+    start_deg: dict[str, list[float]],
+    locked: dict[str, frozenset[int]],
+) -> int:
     from hw_bridge.firmware_sim import build_firmware, start_firmware_device
 
     if args.tcp:
         raise InputError("--tcp: not available with --firmware (the image speaks on a pty)")
-    start_deg = [float(x) for x in args.start_deg.split(",")] if args.start_deg else None
     for mid, knobs in faults.items():
         other = sorted(set(knobs) - set(_FIRMWARE_KNOBS) - {"spike"})
         other = [k for k in other if k != "remove_motor"]
@@ -208,7 +253,12 @@ def _run_sim_firmware(args: argparse.Namespace, ids: list[str], faults: dict[str
             knobs = faults.get(mid, {})
             gone = [_slg_index(knobs["remove_motor"], mid)] if "remove_motor" in knobs else []
             device = start_firmware_device(
-                mid, start_slg_deg=start_deg, seed=args.seed, build=build_firmware(unfitted=gone)
+                mid,
+                start_slg_deg=start_deg.get(mid),
+                locked=sorted(locked.get(mid, ())),
+                seed=args.seed,
+                reset_on_open=not args.no_auto_reset,
+                build=build_firmware(unfitted=gone),
             )
             devices.append(device)
             for name, template in _FIRMWARE_KNOBS.items():

@@ -38,7 +38,7 @@ from hw_bridge.discovery import open_link
 from hw_bridge.execute import ExecutionSettings, JournalEntry, PlanExecutor
 from hw_bridge.plan_input import parse_plan
 from hw_bridge.resume import ResumePoint
-from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
+from hw_bridge.sim.fleet import SimModuleSpec, locked_connectors, start_sim_server
 from hw_bridge.sim.server import SimServer
 from topology.errors import BridgeError, ModurError
 from topology.units import deg_to_rad, rad_to_deg
@@ -55,7 +55,6 @@ __all__ = [
 _log = logging.getLogger("modur.service.robot")
 KEEPALIVE_PERIOD_S = 0.05
 DEFAULT_SLG_DEG = (109.4712206,) * 6  # the regular tetrahedron
-_CONNECTOR_INDEX = {"A": 0, "B": 1, "C": 2, "D": 3}
 
 
 def _reading(reading: Reading) -> ModuleReading:
@@ -311,17 +310,6 @@ def _sim_specs(
     return specs
 
 
-def _locked_connectors(configuration: dict[str, Any] | None) -> dict[str, frozenset[int]]:
-    out: dict[str, set[int]] = {}
-    for conn in (configuration or {}).get("connections", []):
-        if not conn.get("locked", True):
-            continue
-        for end in (conn.get("a", {}), conn.get("b", {})):
-            if "module" in end and end.get("connector") in _CONNECTOR_INDEX:
-                out.setdefault(end["module"], set()).add(_CONNECTOR_INDEX[end["connector"]])
-    return {m: frozenset(c) for m, c in out.items()}
-
-
 @dataclass(frozen=True)
 class BridgeSpec:
     """What the bridge opens, as plain data (it crosses into the bridge's process)."""
@@ -375,7 +363,7 @@ def build_bridge(spec: BridgeSpec) -> BridgeRobot:
             clients[module_id] = ModuleClient(open_link(port, expect_id=module_id))
         if spec.sim_ids:
             specs = _sim_specs(
-                spec.sim_ids, spec.known_slg_deg, _locked_connectors(spec.configuration)
+                spec.sim_ids, spec.known_slg_deg, locked_connectors(spec.configuration)
             )
             server = start_sim_server(specs)
             for sim in specs:

@@ -1,6 +1,8 @@
 #define _GNU_SOURCE
 #include "module_model.h"
 
+#include "model_params.h"
+
 #include <math.h>
 #include <string.h>
 
@@ -13,19 +15,23 @@
 static const int PAIR_I[MODEL_SLGS] = {0, 0, 0, 1, 1, 2};
 static const int PAIR_J[MODEL_SLGS] = {1, 2, 3, 2, 3, 3};
 
+/* The defaults are hw_bridge/sim/model_params.json's, the Python device's table
+ * (generated into model_params.h by tools/gen_model_params.py). */
 void module_model_default_params(model_params_t *p)
 {
-    static const double mounting_deg[MODEL_SLGS] = {0.8, -0.5, 0.3, -0.9, 0.6, -0.2};
+    static const double mounting_deg[MODEL_SLGS] = MP_MOUNTING_ERROR_DEG;
+    static const double gravity_dir[3] = MP_GRAVITY_DIR;
     memset(p, 0, sizeof *p);
-    p->slg_rate_rad_s = 10.0 * DEG;
-    p->stall_conflict_rad = 9.0 * DEG;
-    p->gravity_weight = 0.02;
-    p->gravity_dir[2] = -1.0;
+    p->slg_rate_rad_s = MP_SLG_RATE_DEG_S * DEG;
+    p->stall_conflict_rad = MP_STALL_CONFLICT_DEG * DEG;
+    p->gravity_weight = MP_GRAVITY_WEIGHT;
+    for (int k = 0; k < 3; k++)
+        p->gravity_dir[k] = gravity_dir[k];
     for (int i = 0; i < MODEL_SLGS; i++)
-        p->offset_rad[i] = 40.0 * DEG + mounting_deg[i] * DEG;
-    p->noise_lsb = 1.0;
-    p->hook_lock_s = 1.0;
-    p->hook_release_s = 0.8;
+        p->offset_rad[i] = MP_SENSOR_OFFSET_DEG * DEG + mounting_deg[i] * DEG;
+    p->noise_lsb = MP_NOISE_LSB;
+    p->hook_lock_s = MP_HOOK_LOCK_S;
+    p->hook_release_s = MP_HOOK_RELEASE_S;
 }
 
 static void unit(double phi, double theta, double v[3])

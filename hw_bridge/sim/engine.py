@@ -100,8 +100,10 @@ class SimEngine:
         boot_delay_s: float = 0.05,
         firmware: tuple[int, int, int] = (2, 0, 0),
         now: float = 0.0,
+        noise_lsb: float = 1.0,
     ) -> None:
         self.module_id = module_id
+        self.noise_lsb = noise_lsb
         self.mechanics = mechanics
         self.motor_mask = motor_mask
         self.rng = rng if rng is not None else np.random.default_rng(0)
@@ -435,7 +437,8 @@ class SimEngine:
         if i in self.faults.stuck and i in self._stuck_raw:
             return status, self._stuck_raw[i]
         angle = float(self.mechanics.sensed_rad()[i])
-        raw = int(np.round(angle / (2 * np.pi) * 4096 + self.rng.normal(0.0, 1.0)))
+        noise = self.rng.normal(0.0, self.noise_lsb)
+        raw = int(np.round(angle / (2 * np.pi) * 4096 + noise))
         if self.faults.spike > 0 and self.rng.random() < self.faults.spike:
             raw += _SPIKE_COUNTS * (1 if self.rng.random() < 0.5 else -1)
         return status, raw % 4096

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -22,7 +23,28 @@ from .engine import SimEngine
 from .mechanics import MechanicsParams, ModuleMechanics
 from .server import SimServer
 
-__all__ = ["SimModuleSpec", "make_engine", "start_sim_server", "virtual_clients"]
+__all__ = [
+    "SimModuleSpec",
+    "locked_connectors",
+    "make_engine",
+    "start_sim_server",
+    "virtual_clients",
+]
+
+_CONNECTOR_INDEX = {"A": 0, "B": 1, "C": 2, "D": 3}
+
+
+def locked_connectors(configuration: Mapping[str, Any] | None) -> dict[str, frozenset[int]]:
+    """Module id -> its connectors (0..3 = A..D) that a configuration document has in a
+    locked connection (its hooks start locked)."""
+    out: dict[str, set[int]] = {}
+    for conn in (configuration or {}).get("connections", []):
+        if not conn.get("locked", True):
+            continue
+        for end in (conn.get("a", {}), conn.get("b", {})):
+            if "module" in end and end.get("connector") in _CONNECTOR_INDEX:
+                out.setdefault(end["module"], set()).add(_CONNECTOR_INDEX[end["connector"]])
+    return {m: frozenset(c) for m, c in out.items()}
 
 
 @dataclass(frozen=True)
@@ -43,7 +65,14 @@ def make_engine(
     cmap = (channel_map or load_channel_map()).with_unfitted(*spec.removed)
     mechanics = ModuleMechanics(spec.start_slg_rad, spec.params, spec.locked)
     rng = np.random.default_rng([seed, *spec.module_id.encode()])
-    return SimEngine(spec.module_id, mechanics, motor_mask=cmap.motor_mask, rng=rng, now=now)
+    return SimEngine(
+        spec.module_id,
+        mechanics,
+        motor_mask=cmap.motor_mask,
+        rng=rng,
+        now=now,
+        noise_lsb=spec.params.noise_lsb,
+    )
 
 
 def start_sim_server(

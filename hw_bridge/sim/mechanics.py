@@ -1,22 +1,25 @@
 """The simulated module's mechanics: SLG drives, compliance, gravity sag, hooks.
 
 docs/simulated-device.md is the specification; the numbers below are its defaults.
-Pure computation (numpy and the kinematics core): no I/O, no clock.
+Computation only (numpy and the kinematics core), no clock; the defaults are read once
+from ``model_params.json``, the table the firmware harness is generated from too.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from kinematics.constants import SLG_PAIRS, TABLE_I
 from kinematics.module import pose_to_slg, slg_to_pose
-from kinematics.motion import DEFAULT_MOTION
 from topology.units import deg_to_rad
 
-__all__ = ["REGULAR_SLG_RAD", "MechanicsParams", "ModuleMechanics"]
+__all__ = ["MODEL_PARAMS_PATH", "REGULAR_SLG_RAD", "MechanicsParams", "ModuleMechanics"]
 
 FloatArray = npt.NDArray[np.float64]
 REGULAR_SLG_RAD = float(np.arccos(-1.0 / 3.0))
@@ -47,26 +50,37 @@ def fast_vectors(poses: FloatArray) -> FloatArray:
     return out
 
 
+MODEL_PARAMS_PATH = Path(__file__).with_name("model_params.json")
+"""The one table of the simulated module's defaults: this model reads it, and the
+firmware harness is compiled from it (``firmware/tools/gen_model_params.py``)."""
+_TABLE: dict[str, Any] = json.loads(MODEL_PARAMS_PATH.read_text(encoding="utf-8"))
+
+
 def _default_mounting_error() -> FloatArray:
-    return deg_to_rad(np.array([0.8, -0.5, 0.3, -0.9, 0.6, -0.2]))
+    return deg_to_rad(np.array(_TABLE["mounting_error_deg"], dtype=float))
 
 
 @dataclass(frozen=True)
 class MechanicsParams:
-    """Parameters of the model (docs/simulated-device.md, "Defaults in one table")."""
+    """Parameters of the model (docs/simulated-device.md, "Defaults in one table");
+    the defaults are :data:`MODEL_PARAMS_PATH`'s."""
 
-    slg_rate_rad_s: float = DEFAULT_MOTION.slg_rate_rad_s
-    stall_conflict_rad: float = deg_to_rad(9.0)
-    gravity_weight: float = 0.05
-    gravity_dir: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    slg_rate_rad_s: float = deg_to_rad(float(_TABLE["slg_rate_deg_s"]))
+    stall_conflict_rad: float = deg_to_rad(float(_TABLE["stall_conflict_deg"]))
+    gravity_weight: float = float(_TABLE["gravity_weight"])
+    gravity_dir: tuple[float, float, float] = tuple(_TABLE["gravity_dir"])
     mounting_error_rad: FloatArray = field(default_factory=_default_mounting_error)
-    hook_lock_s: float = 2.0
-    hook_release_s: float = 1.6
+    hook_lock_s: float = float(_TABLE["hook_lock_s"])
+    hook_release_s: float = float(_TABLE["hook_release_s"])
+    noise_lsb: float = float(_TABLE["noise_lsb"])
+    """Standard deviation of the sensor noise (AS5600 counts)."""
+    sensor_offset_rad: float = deg_to_rad(float(_TABLE["sensor_offset_deg"]))
+    """The sensors' nominal offset (2 alpha of Table I)."""
 
     @property
     def offsets_rad(self) -> FloatArray:
         """True sensor offsets o[i] = 2 alpha + u[i] (rad)."""
-        return 2.0 * TABLE_I.alpha_rad + np.asarray(self.mounting_error_rad, dtype=float)
+        return self.sensor_offset_rad + np.asarray(self.mounting_error_rad, dtype=float)
 
 
 class ModuleMechanics:
