@@ -212,14 +212,17 @@ def expected_state(plan: ExecutablePlan, point: ResumePoint) -> ExpectedState:
 
 
 def path_distance_rad(measured: FloatArray, path: Sequence[FloatArray]) -> FloatArray:
-    """Per SLG, how far ``measured`` is from the nearest point of the polyline ``path``
-    (the point nearest in the Euclidean sense; the six differences there)."""
+    """Per SLG, how far ``measured`` is from the nearest stretch of ``path``.
+
+    Between two waypoints the module moves in HAPID stages (a few SLGs at a time, each
+    towards its target: :func:`hw_bridge.hapid.plan_stages`), not along the straight
+    line: every angle stays between its values at the two waypoints. A stretch is
+    therefore the box those two waypoints span, and the distance to it is, per SLG,
+    how far the angle is outside its interval (0 inside)."""
     best: FloatArray | None = None
     for a, b in zip(path, [*path[1:], path[-1]], strict=True):
-        d = b - a
-        n = float(d @ d)
-        t = 0.0 if n == 0.0 else float(np.clip((measured - a) @ d / n, 0.0, 1.0))
-        diff = np.abs(measured - (a + t * d))
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        diff = np.maximum(0.0, np.maximum(lo - measured, measured - hi))
         if best is None or float(diff.max()) < float(best.max()):
             best = diff
     assert best is not None

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from hw_bridge.codes import ConnectorPhase, Fault, NackReason, ResetCause, SensorStatus
@@ -37,6 +38,7 @@ from hw_bridge.messages import (
     Stop,
     decode_message,
 )
+from hw_bridge.sim.mechanics import MechanicsParams
 from hw_bridge.transport import SerialTransport
 from topology.errors import DeviceRebooted
 
@@ -131,7 +133,8 @@ def test_drive_runs_for_its_duration_and_moves_the_slg(device: FirmwareDevice, l
     assert off["on"] == 0
     assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 300) < 3
     moved = before - device.state()["drive_deg"][1]
-    assert abs(moved - 3.0) < 0.1  # 10 deg/s for 0.3 s
+    rate_deg_s = np.degrees(MechanicsParams().slg_rate_rad_s)  # the one table's, 12 deg/s
+    assert abs(moved - rate_deg_s * 0.3) < 0.1  # for 0.3 s
 
 
 def test_duplicate_is_answered_again_but_not_executed(device: FirmwareDevice) -> None:

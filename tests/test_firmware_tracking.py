@@ -60,7 +60,7 @@ def test_streamed_segments_move_the_slg_and_the_queue_running_dry_stops_it(
     after = _state(link)
     assert after.queued == 0 and after.faults == Fault.NONE and after.loops > 0
     moved = wrap_counts(after.sensors[1].raw - state.sensors[1].raw)
-    assert 80 < moved <= 155  # 10 deg/s for about 0.95 s is 108 counts; no overshoot
+    assert 80 < moved <= 155  # 12 deg/s for about 0.95 s is 130 counts; no overshoot
 
 
 def test_burst_reads_are_never_torn_while_an_slg_moves(link: Link) -> None:
