@@ -253,18 +253,20 @@ def test_a_stuck_sensor_reads_ok_but_frozen(device: FirmwareDevice, link: Link) 
     state = link.request(ReadState())
     assert isinstance(state, State)
     model = device.state()["drive_deg"]
-    assert abs(state.sensors[3].raw - expected_raw(109.4712, 3)) < 5  # not the 4 deg it moved
-    assert abs(model[3] - 113.4712) < 0.1
+    moved = np.degrees(MechanicsParams().slg_rate_rad_s) * 0.4  # 4.8 deg at 12 deg/s
+    assert abs(state.sensors[3].raw - expected_raw(109.4712, 3)) < 5  # not the deg it moved
+    assert abs(model[3] - (109.4712 + moved)) < 0.1
 
 
 def test_connector_lock_runs_its_phases_and_locks_the_hook(
     device: FirmwareDevice, link: Link
 ) -> None:
-    lock = ConnectorCommand(connector=2, action=ConnectorAction.LOCK, t1_ms=500, t2_ms=400)
-    lock = ConnectorCommand(2, ConnectorAction.LOCK, t1_ms=500, t2_ms=400, t3_ms=300)
+    # 2.0 s of forward running in all: the hook's full travel (the one table's)
+    assert MechanicsParams().hook_lock_s == 2.0
+    lock = ConnectorCommand(2, ConnectorAction.LOCK, t1_ms=1000, t2_ms=700, t3_ms=300)
     link.request(lock)
     phases = []
-    for _ in range(16):
+    for _ in range(26):
         time.sleep(0.09)
         state = link.request(ReadState())
         assert isinstance(state, State)
@@ -274,7 +276,7 @@ def test_connector_lock_runs_its_phases_and_locks_the_hook(
                     ConnectorPhase.LOCKED]  # fmt: skip
     assert device.state()["hooks"][2] == pytest.approx(1.0)
     on, off = [e for e in device.relay_events() if e["on"] & (1 << 8) or e["on"] == 0][:2]
-    assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 1200) < 3
+    assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 2000) < 3
 
 
 def test_stop_opens_everything_and_latches_estop(device: FirmwareDevice, link: Link) -> None:
