@@ -184,3 +184,14 @@ def test_the_journal_must_be_of_this_plan_and_not_finished(tmp_path: Any) -> Non
     bad.write_text('{"event": "started"}\nnot json\n')
     with pytest.raises(ConfigurationFormatError, match="line 2"):
         load_journal(bad)
+
+
+def test_latched_faults_refuse_a_run_until_they_are_cleared() -> None:
+    clients, _, clock = _modules()
+    clients["m2"].estop()  # latches ESTOP: only an explicit CLEAR_FAULTS clears it
+    refused = PlanExecutor(PLAN, clients, clock=clock).run()
+    assert refused.status == ExecutionStatus.FAILED and refused.steps_done == 0
+    assert "latched faults: m2: <Fault.ESTOP: 2>" in (refused.error or "")
+    assert [e.event for e in refused.journal] == ["started", "finished"]  # nothing moved
+    clients["m2"].clear_faults()
+    assert PlanExecutor(PLAN, clients, clock=clock).run().status == ExecutionStatus.SUCCEEDED
