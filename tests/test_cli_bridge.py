@@ -145,8 +145,10 @@ def test_execute_resume_goes_on_from_an_interrupted_run(
     finally:
         proc.kill()
         proc.wait()
+    assert proc.stderr is not None
+    err = proc.stderr.read()
     first = [json.loads(x) for x in journal.read_text().splitlines()]
-    assert first[-1]["event"] == "finished" and first[-1]["status"] == "aborted"
+    assert first[-1]["event"] == "finished" and first[-1]["status"] == "aborted", err
     assert first[-1]["steps_done"] == 1 and len(first[-1]["slg_deg"]["m1"]) == 6
     assert (
         main(["execute", str(plan), "--resume", str(journal), "--journal", str(journal), "--json"])

@@ -10,11 +10,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
 from api.service import core
 from api.service.robot_state import plan_states, snap_measured
+from kinematics.module import slg_to_pose
 from tests.service_doubles import golden_plan
 from tests.service_fixtures import JSON, service_client, wait_final
 
@@ -70,7 +72,13 @@ def test_measured_states_near_a_plan_state_snap_onto_it() -> None:
     moved = copy.deepcopy(measured)
     moved["M_C"][0] += 10.0
     kept, on_plan = snap_measured(moved, states, TOLERANCE_DEG)
-    assert not on_plan and kept["M_C"] == moved["M_C"] and kept["M_P"][1] == 60.0
+    assert not on_plan and kept["M_P"][1] >= 60.0  # on (or inside) its limit
+    for module_id in ("M_P", "M_R"):  # each module's nearest shape, near the reading
+        angles = kept[module_id]
+        assert max(abs(a - b) for a, b in zip(angles, moved[module_id], strict=True)) < 3.0
+        _, residual = slg_to_pose(np.radians(angles))
+        assert np.degrees(residual) < 1e-6  # one shape: what the validator asks
+    assert kept["M_C"] == moved["M_C"]  # 10 deg off: no shape within the tolerance
 
 
 def test_interrupted_mid_lock_the_robot_can_be_validated_planned_and_resumed(

@@ -141,15 +141,26 @@ def run(args: argparse.Namespace) -> int:
         executor = PlanExecutor(plan, clients, on_event=_journal_writer(journal))
         point = None if resume is None else resume[0]
         worker_result: list[Any] = []
-        worker = threading.Thread(target=lambda: worker_result.append(executor.run(point)))
+        done = threading.Event()
+
+        def work() -> None:
+            try:
+                worker_result.append(executor.run(point))
+            finally:
+                done.set()
+
+        worker = threading.Thread(target=work)
         previous = signal.signal(signal.SIGTERM, lambda *_: executor.estop())
         worker.start()
+        # An Event, not Thread.join: a Ctrl-C that interrupts join() can leave a later
+        # join() returning before the thread has ended (and its result is missing).
         try:
-            while worker.is_alive():
-                worker.join(0.1)
+            while not done.wait(0.1):
+                pass
         except KeyboardInterrupt:
             executor.estop()
-            worker.join()
+            while not done.wait(0.1):
+                pass
         finally:
             signal.signal(signal.SIGTERM, previous)
         result = worker_result[0]

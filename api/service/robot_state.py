@@ -18,7 +18,9 @@ checked by the planner and the simulator with the topology the journal gives at 
 point, so it validates, and a plan from it passes the start check on the robot.
 Measurements that are near no plan state (the robot was moved by hand, a hardware
 robot with no execution yet) are used as measured, each angle within the tolerance of
-an SLG range limit brought onto the limit.
+an SLG range limit brought onto the limit and the six brought onto the one shape
+they are nearest to (six measured angles only roughly agree on one: the validator
+allows 0.5 deg RMS).
 """
 
 from __future__ import annotations
@@ -26,8 +28,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from kinematics.constants import TABLE_I
-from topology.units import rad_to_deg
+from kinematics.module import pose_to_slg, slg_to_pose
+from topology.units import deg_to_rad, rad_to_deg
 
 __all__ = ["plan_states", "rest_index", "snap_measured"]
 
@@ -104,12 +109,23 @@ def snap_measured(
         return {m: list(best[1][m]) for m in measured}, True
     out: State = {}
     for module_id, angles in measured.items():
-        out[module_id] = [
-            _LO_DEG
-            if _LO_DEG - tolerance_deg <= a < _LO_DEG
-            else _HI_DEG
-            if _HI_DEG < a <= _HI_DEG + tolerance_deg
-            else float(a)
-            for a in angles
-        ]
+        out[module_id] = _one_shape([_onto_limit(a, tolerance_deg) for a in angles], tolerance_deg)
     return out, False
+
+
+def _onto_limit(angle: float, tolerance_deg: float) -> float:
+    if _LO_DEG - tolerance_deg <= angle < _LO_DEG:
+        return _LO_DEG
+    if _HI_DEG < angle <= _HI_DEG + tolerance_deg:
+        return _HI_DEG
+    return float(angle)
+
+
+def _one_shape(angles: list[float], tolerance_deg: float) -> list[float]:
+    """The six angles of the shape nearest to ``angles`` (six measured angles only
+    roughly agree on one shape: noise), when it is within the tolerance of them."""
+    pose, _ = slg_to_pose(deg_to_rad(np.array(angles, dtype=float)))
+    shape = np.asarray(rad_to_deg(pose_to_slg(pose)), dtype=float)
+    if float(np.abs(shape - angles).max()) > tolerance_deg:
+        return angles
+    return [round(float(a), 9) for a in shape]
