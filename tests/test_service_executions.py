@@ -154,7 +154,7 @@ def test_estop_stops_everything(client: TestClient) -> None:
     }
     still = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH).json()
     assert still["code"] == "faults_latched" and "M_C" not in still["detail"]  # M_P, M_R
-    assert client.post("/robot/clear-faults", headers=AUTH).status_code == 200  # every module
+    assert client.post("/robot/clear-faults", json={}, headers=AUTH).status_code == 200  # all
     robot = client.get("/robot").json()
     assert [len(c["modules"]) for c in robot["fault_clearings"]] == [1, 3]  # journalled
     assert all(not m["faults"] for m in robot["modules"].values())

@@ -111,7 +111,7 @@ def test_interrupted_mid_lock_the_robot_can_be_validated_planned_and_resumed(
     execution_id = first["id"]
     refused = client.post("/executions", json={"resume": execution_id}, headers=AUTH)
     assert refused.status_code == 409 and refused.json()["code"] == "faults_latched"
-    assert client.post("/robot/clear-faults", headers=AUTH).status_code == 200
+    assert client.post("/robot/clear-faults", json={}, headers=AUTH).status_code == 200
     resumed = client.post("/executions", json={"resume": execution_id}, headers=AUTH)
     assert resumed.status_code == 202, resumed.text
     done = wait_final(client, resumed.headers["location"], timeout_s=60)

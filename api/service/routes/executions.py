@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Header, Response, status
+from fastapi import APIRouter, Header, Response, status
 from fastapi.responses import JSONResponse, StreamingResponse
 
 from api.service.context import EMPTY_BODY, Authorized, NoBody, Service, ServiceDep
@@ -140,10 +140,7 @@ def emergency_stop(service: ServiceDep) -> StopPublic:
     dependencies=[Authorized],
     responses={**_AUTH, **_CONFLICT, **_UNAVAILABLE},
 )
-def clear_faults(
-    service: ServiceDep, request: Annotated[ClearFaultsRequest | None, Body()] = None
-) -> FaultsClearedPublic:
+def clear_faults(request: ClearFaultsRequest, service: ServiceDep) -> FaultsClearedPublic:
     """Clear the modules' latched faults (emergency stop, dead-man, stall, sensor): the
     only thing that does. Only once the cause is removed; journalled in ``GET /robot``."""
-    modules = None if request is None else request.modules
-    return FaultsClearedPublic(**service.executions.clear_faults(modules))
+    return FaultsClearedPublic(**service.executions.clear_faults(request.modules))
