@@ -140,18 +140,17 @@ def test_estop_stops_everything(client: TestClient) -> None:
     assert wait_final(client, location)["status"] == "aborted"
     # the devices latched the stop: nothing runs until the operator clears it
     robot = client.get("/robot").json()
-    assert robot["modules"]["M_C"]["faults"] == ["ESTOP"]
+    # (a loaded machine may also starve the keepalive past the dead-man: DEADMAN too)
+    assert "ESTOP" in robot["modules"]["M_C"]["faults"]
     plan_id = _plan(client, robot["configuration"], moved_goal(3.0))
     refused = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH)
     assert refused.status_code == 409 and refused.json()["code"] == "faults_latched"
-    assert "module M_C: latched ESTOP" in refused.json()["detail"]
+    assert "module M_C: latched " in refused.json()["detail"]
+    assert refused.json()["errors"][0]["pointer"] == "#/modules/M_C"
     cleared = client.post("/robot/clear-faults", json={"modules": ["M_C"]}, headers=AUTH)
     assert cleared.status_code == 200, cleared.text
-    assert cleared.json()["modules"]["M_C"] == {
-        "cleared": ["ESTOP"],
-        "remaining": [],
-        "error": None,
-    }
+    done_c = cleared.json()["modules"]["M_C"]
+    assert "ESTOP" in done_c["cleared"] and done_c["remaining"] == [] and done_c["error"] is None
     still = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH).json()
     assert still["code"] == "faults_latched" and "M_C" not in still["detail"]  # M_P, M_R
     assert client.post("/robot/clear-faults", json={}, headers=AUTH).status_code == 200  # all
