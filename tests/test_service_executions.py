@@ -61,7 +61,10 @@ def test_execution_moves_the_robot_and_journals_every_step(client: TestClient) -
     want = next(m["slg_deg"] for m in goal["modules"] if m["id"] == "M_C")
     assert max(abs(a - b) for a, b in zip(measured, want, strict=True)) < 1.5
     assert robot["last_execution"] == done["id"]
-    assert robot["configuration"]["modules"][2]["slg_deg"] == measured
+    # the configuration's joint states: the plan's state the measurement is within
+    # the start tolerance of (its goal here), not the noisy measurement itself
+    shown = robot["configuration"]["modules"][2]["slg_deg"]
+    assert max(abs(a - b) for a, b in zip(shown, want, strict=True)) < 1e-3
 
 
 @pytest.mark.slow
