@@ -8,6 +8,7 @@ import select
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,9 @@ import pytest
 from api.cli.main import main
 from hw_bridge.discovery import open_link
 from hw_bridge.messages import Ping
+from hw_bridge.sim.fleet import SimModuleSpec
 
-from .bridge_helpers import FAST
+from .bridge_helpers import FAST, sim_server
 from .bridge_plans import rotation_plan
 
 MODUR = [sys.executable, "-m", "api.cli.main"]
@@ -111,3 +113,78 @@ def test_experiment_helix_json(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     assert [r["redundant"] for r in runs] == [False]
     assert runs[0]["goals"] == 50 and runs[0]["rmse_deg"] > 1.0
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _wait_for_entry(journal: Path, event: str, step: int, proc: subprocess.Popen[str]) -> None:
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if journal.exists():
+            entries = [json.loads(x) for x in journal.read_text().splitlines() if x.strip()]
+            if any(e["event"] == event and e["step"] == step for e in entries):
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"no {event} of step {step} in the journal")
+
+
+def test_execute_resume_goes_on_from_an_interrupted_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps(rotation_plan(("m1",))))
+    journal = tmp_path / "journal.jsonl"
+    proc = subprocess.Popen(
+        [*MODUR, "execute", str(plan), "--journal", str(journal)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        _wait_for_entry(journal, "step_started", 1, proc)
+        proc.send_signal(signal.SIGINT)  # the operator's stop, in the middle of step 1
+        assert proc.wait(timeout=30) == 1
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.stderr is not None
+    err = proc.stderr.read()
+    first = [json.loads(x) for x in journal.read_text().splitlines()]
+    assert first[-1]["event"] == "finished" and first[-1]["status"] == "aborted", err
+    assert first[-1]["steps_done"] == 1 and len(first[-1]["slg_deg"]["m1"]) == 6
+    assert (
+        main(["execute", str(plan), "--resume", str(journal), "--journal", str(journal), "--json"])
+        == 0
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "succeeded" and out["steps_done"] == 2, out
+    entries = [json.loads(x) for x in journal.read_text().splitlines()][len(first) :]
+    assert [e["event"] for e in entries][:2] == ["started", "resumed"]
+    assert entries[1]["from_step"] == 1 and entries[1]["from"] == str(journal)
+    assert not any(e["step"] == 0 for e in entries)  # step 0 is not run again
+    # a finished plan has nothing left to resume
+    assert main(["execute", str(plan), "--resume", str(journal)]) == 1
+    assert "nothing to resume" in capsys.readouterr().err
+
+
+def test_hw_clear_faults_clears_what_is_latched_and_journals_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with sim_server([SimModuleSpec("m1"), SimModuleSpec("m2")]) as server:
+        ports = {m: server.modules[m].port for m in ("m1", "m2")}
+        with server.locked():
+            server.modules["m1"].auto_reset = False  # its faults outlive a reconnection
+        link = open_link(str(ports["m1"]), expect_id="m1", settings=FAST)
+        link.emergency_stop()  # latches ESTOP on m1
+        link.close()
+        journal = tmp_path / "journal.jsonl"
+        argv = ["hw", "clear-faults", "--ports", f"m1={ports['m1']},{ports['m2']}"]
+        assert main([*argv, "--json", "--journal", str(journal)]) == 0
+        out = json.loads(capsys.readouterr().out)["modules"]
+        assert "ESTOP" in out["m1"]["cleared"] and out["m1"]["remaining"] == []
+        assert out["m2"] == {"port": ports["m2"], "cleared": [], "remaining": []}
+        [entry] = [json.loads(x) for x in journal.read_text().splitlines()]
+        assert entry["event"] == "faults_cleared" and entry["modules"] == out
+        with server.locked():
+            assert server.modules["m1"].engine.latched == 0
+        # a port that reports another module is refused, naming the port
+        assert main(["hw", "clear-faults", "--ports", f"m2={ports['m1']}"]) == 1
+        assert f"--ports m2={ports['m1']}" in capsys.readouterr().err

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from hw_bridge.codes import ConnectorPhase, Fault, NackReason, ResetCause, SensorStatus
@@ -37,6 +38,7 @@ from hw_bridge.messages import (
     Stop,
     decode_message,
 )
+from hw_bridge.sim.mechanics import MechanicsParams
 from hw_bridge.transport import SerialTransport
 from topology.errors import DeviceRebooted
 
@@ -131,7 +133,8 @@ def test_drive_runs_for_its_duration_and_moves_the_slg(device: FirmwareDevice, l
     assert off["on"] == 0
     assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 300) < 3
     moved = before - device.state()["drive_deg"][1]
-    assert abs(moved - 3.0) < 0.1  # 10 deg/s for 0.3 s
+    rate_deg_s = np.degrees(MechanicsParams().slg_rate_rad_s)  # the one table's, 12 deg/s
+    assert abs(moved - rate_deg_s * 0.3) < 0.1  # for 0.3 s
 
 
 def test_duplicate_is_answered_again_but_not_executed(device: FirmwareDevice) -> None:
@@ -250,18 +253,20 @@ def test_a_stuck_sensor_reads_ok_but_frozen(device: FirmwareDevice, link: Link) 
     state = link.request(ReadState())
     assert isinstance(state, State)
     model = device.state()["drive_deg"]
-    assert abs(state.sensors[3].raw - expected_raw(109.4712, 3)) < 5  # not the 4 deg it moved
-    assert abs(model[3] - 113.4712) < 0.1
+    moved = np.degrees(MechanicsParams().slg_rate_rad_s) * 0.4  # 4.8 deg at 12 deg/s
+    assert abs(state.sensors[3].raw - expected_raw(109.4712, 3)) < 5  # not the deg it moved
+    assert abs(model[3] - (109.4712 + moved)) < 0.1
 
 
 def test_connector_lock_runs_its_phases_and_locks_the_hook(
     device: FirmwareDevice, link: Link
 ) -> None:
-    lock = ConnectorCommand(connector=2, action=ConnectorAction.LOCK, t1_ms=500, t2_ms=400)
-    lock = ConnectorCommand(2, ConnectorAction.LOCK, t1_ms=500, t2_ms=400, t3_ms=300)
+    # 2.0 s of forward running in all: the hook's full travel (the one table's)
+    assert MechanicsParams().hook_lock_s == 2.0
+    lock = ConnectorCommand(2, ConnectorAction.LOCK, t1_ms=1000, t2_ms=700, t3_ms=300)
     link.request(lock)
     phases = []
-    for _ in range(16):
+    for _ in range(26):
         time.sleep(0.09)
         state = link.request(ReadState())
         assert isinstance(state, State)
@@ -271,7 +276,7 @@ def test_connector_lock_runs_its_phases_and_locks_the_hook(
                     ConnectorPhase.LOCKED]  # fmt: skip
     assert device.state()["hooks"][2] == pytest.approx(1.0)
     on, off = [e for e in device.relay_events() if e["on"] & (1 << 8) or e["on"] == 0][:2]
-    assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 1200) < 3
+    assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 2000) < 3
 
 
 def test_stop_opens_everything_and_latches_estop(device: FirmwareDevice, link: Link) -> None:

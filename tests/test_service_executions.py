@@ -61,7 +61,10 @@ def test_execution_moves_the_robot_and_journals_every_step(client: TestClient) -
     want = next(m["slg_deg"] for m in goal["modules"] if m["id"] == "M_C")
     assert max(abs(a - b) for a, b in zip(measured, want, strict=True)) < 1.5
     assert robot["last_execution"] == done["id"]
-    assert robot["configuration"]["modules"][2]["slg_deg"] == measured
+    # the configuration's joint states: the plan's state the measurement is within
+    # the start tolerance of (its goal here), not the noisy measurement itself
+    shown = robot["configuration"]["modules"][2]["slg_deg"]
+    assert max(abs(a - b) for a, b in zip(shown, want, strict=True)) < 1e-3
 
 
 @pytest.mark.slow
@@ -138,10 +141,30 @@ def test_estop_stops_everything(client: TestClient) -> None:
     assert body["stopped"] == ["M_C", "M_P", "M_R"] and body["failed"] == {}
     assert [location.rsplit("/", 1)[1]] == body["aborted_executions"]
     assert wait_final(client, location)["status"] == "aborted"
-    # the next execution clears the latched stop and runs
-    robot = client.get("/robot").json()["configuration"]
-    done = wait_final(client, _execute(client, _plan(client, robot, moved_goal(3.0))))
+    # the devices latched the stop: nothing runs until the operator clears it
+    robot = client.get("/robot").json()
+    # (a loaded machine may also starve the keepalive past the dead-man: DEADMAN too)
+    assert "ESTOP" in robot["modules"]["M_C"]["faults"]
+    plan_id = _plan(client, robot["configuration"], moved_goal(3.0))
+    refused = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH)
+    assert refused.status_code == 409 and refused.json()["code"] == "faults_latched"
+    assert "module M_C: latched " in refused.json()["detail"]
+    assert refused.json()["errors"][0]["pointer"] == "#/modules/M_C"
+    cleared = client.post("/robot/clear-faults", json={"modules": ["M_C"]}, headers=AUTH)
+    assert cleared.status_code == 200, cleared.text
+    done_c = cleared.json()["modules"]["M_C"]
+    assert "ESTOP" in done_c["cleared"] and done_c["remaining"] == [] and done_c["error"] is None
+    still = client.post("/executions", json={"plan_id": plan_id}, headers=AUTH).json()
+    assert still["code"] == "faults_latched" and "M_C" not in still["detail"]  # M_P, M_R
+    assert client.post("/robot/clear-faults", json={}, headers=AUTH).status_code == 200  # all
+    robot = client.get("/robot").json()
+    assert [len(c["modules"]) for c in robot["fault_clearings"]] == [1, 3]  # journalled
+    assert all(not m["faults"] for m in robot["modules"].values())
+    done = wait_final(client, _execute(client, plan_id))
     assert done["status"] == "succeeded", done["error"]
+    unknown = client.post("/robot/clear-faults", json={"modules": ["M_X"]}, headers=AUTH)
+    assert unknown.status_code == 409 and unknown.json()["code"] == "unknown_module"
+    assert unknown.headers["content-type"] == "application/problem+json"
 
 
 def test_concurrent_robot_reads_all_succeed(client: TestClient) -> None:
@@ -166,6 +189,7 @@ def test_an_emergency_stop_is_never_replayed(client: TestClient) -> None:
     second = client.post("/estop", headers=headers)
     assert first.status_code == second.status_code == 200
     assert "idempotent-replayed" not in second.headers
+    assert client.post("/robot/clear-faults", json={}, headers=AUTH).status_code == 200
     plan_id = _plan(client, paper_start(), moved_goal(3.0))
     keyed = {**AUTH, "Idempotency-Key": "run-once"}
     r1 = client.post("/executions", json={"plan_id": plan_id}, headers=keyed)
@@ -178,7 +202,11 @@ def test_an_emergency_stop_is_never_replayed(client: TestClient) -> None:
 def test_robot_routes_need_the_token(client: TestClient) -> None:
     plan_id = _plan(client, paper_start(), moved_goal(3.0))
     for headers in ({}, {"Authorization": "Bearer wrong-token"}, {"Authorization": "Basic eA=="}):
-        for path, body in (("/executions", {"plan_id": plan_id}), ("/estop", None)):
+        for path, body in (
+            ("/executions", {"plan_id": plan_id}),
+            ("/estop", None),
+            ("/robot/clear-faults", None),
+        ):
             r = client.post(path, json=body, headers={**headers, **JSON})
             assert r.status_code == 401, (path, headers)
             assert r.json()["code"] == "unauthorized"

@@ -34,11 +34,12 @@ from api.service.settings import ServiceSettings
 from api.service.store import Store
 from hw_bridge.calibration import calibrate, load_calibrations
 from hw_bridge.client import ModuleClient, Reading
-from hw_bridge.codes import SensorStatus
+from hw_bridge.codes import SensorStatus, fault_names
 from hw_bridge.discovery import open_link
 from hw_bridge.execute import ExecutionSettings, JournalEntry, PlanExecutor
 from hw_bridge.plan_input import ExecutablePlan, parse_plan
-from hw_bridge.sim.fleet import SimModuleSpec, start_sim_server
+from hw_bridge.resume import ResumePoint
+from hw_bridge.sim.fleet import SimModuleSpec, locked_connectors, start_sim_server
 from hw_bridge.sim.server import SimServer
 from topology.errors import BridgeError, ModurError
 from topology.units import deg_to_rad, rad_to_deg
@@ -59,7 +60,6 @@ __all__ = [
 _log = logging.getLogger("modur.service.robot")
 KEEPALIVE_PERIOD_S = 0.05
 DEFAULT_SLG_DEG = (109.4712206,) * 6  # the regular tetrahedron
-_CONNECTOR_INDEX = {"A": 0, "B": 1, "C": 2, "D": 3}
 
 
 def _reading(reading: Reading) -> ModuleReading:
@@ -69,7 +69,9 @@ def _reading(reading: Reading) -> ModuleReading:
     bad = [f"SLG {i} sensor {s.name}" for i, s in enumerate(reading.status) if s != SensorStatus.OK]
     faults = f"latched faults {reading.faults!r}" if reading.faults else None
     detail = "; ".join([*bad, *([faults] if faults else [])]) or None
-    return ModuleReading(slg_deg=angles, ok=not bad, detail=detail)
+    return ModuleReading(
+        slg_deg=angles, ok=not bad, detail=detail, faults=fault_names(reading.faults)
+    )
 
 
 class BridgeRobot:
@@ -166,10 +168,22 @@ class BridgeRobot:
         on_step: Callable[[dict[str, Any]], None],
         should_abort: Callable[[], bool],
         record_to: str | None = None,
+        resume: dict[str, Any] | None = None,
     ) -> ExecutionOutcome:
-        """Run ``plan`` with the bridge's executor; every journal entry goes to
-        ``on_step``; with ``record_to`` a recorder writes the MCAP file there."""
+        """Run ``plan`` (the rest of it from ``resume``) with the bridge's executor; every
+        journal entry goes to ``on_step``; with ``record_to`` a recorder writes the MCAP
+        file there. Latched faults are not cleared here: only :meth:`clear_faults` does
+        (the executor refuses to start while one is latched)."""
         executable = parse_plan(plan, source="plan")
+        point = None
+        if resume is not None:
+            point = ResumePoint(
+                int(resume["from_step"]),
+                motion_done=bool(resume.get("motion_done")),
+                locked=bool(resume.get("locked")),
+                released=bool(resume.get("released")),
+                source=resume.get("from"),
+            )
         clients = {m: self._clients[m] for m in executable.module_ids}
         recorder = _recorder(executable, record_to, self._live)
 
@@ -187,12 +201,9 @@ class BridgeRobot:
             on_event=on_event,
             on_sample=None if recorder is None else recorder.on_sample,
         )
-        with self._io:  # no read is in flight on these links from here on
-            for client in clients.values():
-                client.clear_faults()  # a previous emergency stop or dead-man trip
-            with self._lock:
-                for module_id in clients:
-                    self._running[module_id] = executor
+        with self._io, self._lock:  # no read is in flight on these links from here on
+            for module_id in clients:
+                self._running[module_id] = executor
 
         done = threading.Event()
         watcher = threading.Thread(
@@ -200,7 +211,7 @@ class BridgeRobot:
         )
         watcher.start()
         try:
-            result = executor.run()
+            result = executor.run(point)
         finally:
             done.set()
             watcher.join()
@@ -242,6 +253,33 @@ class BridgeRobot:
             for module_id, angles in measured.items():
                 ok = all(a is not None for a in angles)
                 self._last[module_id] = ModuleReading(slg_deg=tuple(angles), ok=ok)
+
+    # -------------------------------------------------------------- faults
+    def clear_faults(self, modules: list[str] | None = None) -> dict[str, dict[str, Any]]:
+        """CLEAR_FAULTS to every idle module named (all when None); a module in an
+        execution is left alone (its faults end that execution)."""
+        names = sorted(self._clients) if modules is None else modules
+        with self._lock:
+            busy = set(self._running)
+        out: dict[str, dict[str, Any]] = {}
+        with self._io:
+            for module_id in names:
+                client = self._clients[module_id]
+                if module_id in busy:
+                    out[module_id] = {"cleared": [], "remaining": [], "error": "in an execution"}
+                    continue
+                try:
+                    before = client.read().faults
+                    remaining = client.clear_faults()
+                except BridgeError as exc:
+                    out[module_id] = {"cleared": [], "remaining": [], "error": str(exc)}
+                    continue
+                out[module_id] = {
+                    "cleared": list(fault_names(before & ~remaining)),
+                    "remaining": list(fault_names(remaining)),
+                    "error": None,
+                }
+        return out
 
     # ------------------------------------------------------------ stopping
     def estop(self) -> dict[str, str | None]:
@@ -308,17 +346,6 @@ def _sim_specs(
         start = deg_to_rad(np.array(angles, dtype=float))
         specs.append(SimModuleSpec(module_id, start, locked=locked.get(module_id, frozenset())))
     return specs
-
-
-def _locked_connectors(configuration: dict[str, Any] | None) -> dict[str, frozenset[int]]:
-    out: dict[str, set[int]] = {}
-    for conn in (configuration or {}).get("connections", []):
-        if not conn.get("locked", True):
-            continue
-        for end in (conn.get("a", {}), conn.get("b", {})):
-            if "module" in end and end.get("connector") in _CONNECTOR_INDEX:
-                out.setdefault(end["module"], set()).add(_CONNECTOR_INDEX[end["connector"]])
-    return {m: frozenset(c) for m, c in out.items()}
 
 
 @dataclass(frozen=True)
@@ -389,7 +416,7 @@ def build_bridge(spec: BridgeSpec) -> BridgeRobot:
             clients[module_id] = ModuleClient(link, calibrations.get(module_id))
         if spec.sim_ids:
             specs = _sim_specs(
-                spec.sim_ids, spec.known_slg_deg, _locked_connectors(spec.configuration)
+                spec.sim_ids, spec.known_slg_deg, locked_connectors(spec.configuration)
             )
             server = start_sim_server(specs)
             for sim in specs:

@@ -17,9 +17,17 @@ from typing import Any
 
 from api.service import core
 from api.service.events import EventHub
-from api.service.problems import ApiProblem, ProblemItem, item, not_found
+from api.service.problems import ApiProblem, item, not_found
+from api.service.resuming import (
+    expected_topology,
+    measured_problems,
+    resume_of,
+    start_state_problems,
+)
 from api.service.robot import ModuleReading, RobotBackend
+from api.service.robot_state import plan_states, rest_index, snap_measured
 from api.service.store import Store
+from hw_bridge.resume import ResumePoint
 
 __all__ = ["SLG_NAMES", "ExecutionManager", "start_state_problems"]
 
@@ -27,36 +35,11 @@ _log = logging.getLogger("modur.service.executions")
 SLG_NAMES = ("AB", "AC", "AD", "BC", "BD", "CD")
 ROBOT_CONFIGURATION = "configuration"
 ROBOT_SLG = "slg_deg"
+ROBOT_FAULT_CLEARINGS = "fault_clearings"
+#: How many explicit fault clearings the robot's state keeps.
+FAULT_CLEARINGS_KEPT = 20
 #: How old a reading of the devices ``GET /robot`` may answer with (seconds).
 READING_MAX_AGE_S = 0.25
-
-
-def start_state_problems(
-    expected: dict[str, list[float]],
-    readings: dict[str, ModuleReading],
-    tolerance_deg: float,
-) -> list[ProblemItem]:
-    """Every SLG whose measured angle is not within ``tolerance_deg`` of ``expected``."""
-    out: list[ProblemItem] = []
-    for module_id, want in sorted(expected.items()):
-        reading = readings.get(module_id)
-        if reading is None or reading.slg_deg is None:
-            why = reading.detail if reading is not None else "no reading"
-            out.append(item(["modules", module_id], f"module {module_id}: not measured ({why})"))
-            continue
-        for k, (w, got) in enumerate(zip(want, reading.slg_deg, strict=True)):
-            where: list[str | int] = ["modules", module_id, "slg_deg", k]
-            if got is None:
-                out.append(item(where, f"module {module_id} SLG_{SLG_NAMES[k]}: sensor failed"))
-            elif abs(got - w) > tolerance_deg:
-                out.append(
-                    item(
-                        where,
-                        f"module {module_id} SLG_{SLG_NAMES[k]}: measured {got:.1f} deg, "
-                        f"plan starts at {w:.1f} deg (tolerance {tolerance_deg:g} deg)",
-                    )
-                )
-    return out
 
 
 class ExecutionManager:
@@ -86,6 +69,7 @@ class ExecutionManager:
         #: topology and angles in the store, executions started and ended).
         self.version = 0
         self._latest: tuple[float, dict[str, ModuleReading]] | None = None
+        self._plan_states: tuple[str, Any, list[dict[str, list[float]]]] | None = None
 
     # ------------------------------------------------------------- recovery
     def recover(self) -> list[str]:
@@ -157,14 +141,29 @@ class ExecutionManager:
         return readings
 
     # ---------------------------------------------------------------- start
-    def start(self, plan_id: str) -> str:
-        """Check and start an execution of a succeeded plan; returns its id.
+    def start(self, plan_id: str | None, resume: str | None = None) -> str:
+        """Check and start an execution of a succeeded plan, or the rest of the plan
+        of the execution ``resume``; returns its id.
 
         Raises:
-            ApiProblem: no such plan (404), plan not succeeded, unknown or busy
-                modules, start state not matching the robot (409), devices not
-                reachable (503).
+            ApiProblem: no such plan or execution (404), plan not succeeded, another
+                plan than the resumed execution's, an execution that cannot be
+                resumed, unknown or busy modules, latched faults, start state not
+                matching the robot (409), devices not reachable (503).
         """
+        point: ResumePoint | None = None
+        resumed_row = None
+        if resume is not None:
+            resumed_row = self._store.get_execution(resume)
+            if resumed_row is None:
+                raise not_found("execution", resume)
+            if plan_id is not None and plan_id != resumed_row["plan_id"]:
+                raise ApiProblem(
+                    "plan_mismatch",
+                    f"execution {resume} ran plan {resumed_row['plan_id']}, not {plan_id}",
+                )
+            plan_id = resumed_row["plan_id"]
+        assert plan_id is not None
         plan_row = self._store.get_plan(plan_id)
         if plan_row is None:
             raise not_found("plan", plan_id)
@@ -173,6 +172,8 @@ class ExecutionManager:
                 "plan_not_succeeded", f"plan {plan_id} is {plan_row['status']}, not succeeded"
             )
         plan = plan_row["plan"]
+        if resumed_row is not None:
+            point = resume_of(resumed_row, plan)
         expected = core.slg_of(plan["start"])
         modules = sorted(expected)
         unknown = [m for m in modules if m not in self._robot.module_ids]
@@ -189,27 +190,33 @@ class ExecutionManager:
                     "module_busy",
                     "; ".join(f"module {m} is in execution {e}" for m, e in busy.items()),
                 )
-            self._check_start(plan, expected)
-            execution_id = self._store.create_execution(plan_id, modules, len(plan["steps"]))
+            self._check_start(plan, expected, point)
+            execution_id = self._store.create_execution(
+                plan_id, modules, len(plan["steps"]), steps_done=0 if point is None else point.step
+            )
             for m in modules:
                 self._busy[m] = execution_id
             self.version += 1
             self._abort[execution_id] = threading.Event()
             thread = threading.Thread(
-                target=self._run, args=(execution_id, plan), name=f"modur-{execution_id}"
+                target=self._run, args=(execution_id, plan, point), name=f"modur-{execution_id}"
             )
             self._threads[execution_id] = thread
         thread.start()
         return execution_id
 
-    def _check_start(self, plan: dict[str, Any], expected: dict[str, list[float]]) -> None:
+    def _check_start(
+        self, plan: dict[str, Any], expected: dict[str, list[float]], point: ResumePoint | None
+    ) -> None:
         robot_config = self._store.robot_value(ROBOT_CONFIGURATION)
+        start = plan["start"] if point is None else expected_topology(plan, point)
+        where = "start" if point is None else f"state at step {point.step}"
         if robot_config is not None:
-            differences = core.topology_differences(robot_config, plan["start"])
+            differences = core.topology_differences(robot_config, start)
             if differences:
                 raise ApiProblem(
                     "start_state_mismatch",
-                    "the plan's start topology is not the robot's (from its journal): "
+                    f"the plan's {where} topology is not the robot's (from its journal): "
                     + "; ".join(d.detail for d in differences[:5]),
                     errors=differences,
                 )
@@ -220,17 +227,34 @@ class ExecutionManager:
                 "robot_unavailable",
                 "; ".join(f"module {m}: {why}" for m, why in unreadable.items()),
             )
-        problems = start_state_problems(expected, readings, self._tolerance)
+        latched = {
+            m: ", ".join(r.faults)
+            for m, r in sorted(readings.items())
+            if m in expected and r.faults
+        }
+        if latched:
+            raise ApiProblem(
+                "faults_latched",
+                "; ".join(f"module {m}: latched {f}" for m, f in latched.items())
+                + ": clear them with POST /robot/clear-faults once their cause is removed",
+                errors=[item(["modules", m], f"latched {f}") for m, f in latched.items()],
+            )
+        if point is None:
+            problems = start_state_problems(expected, readings, self._tolerance)
+        else:
+            problems = measured_problems(plan, point, readings, self._tolerance)
         if problems:
             raise ApiProblem(
                 "start_state_mismatch",
-                "the robot is not in the plan's start state: "
+                f"the robot is not in the plan's {where}: "
                 + "; ".join(p.detail for p in problems[:5]),
                 errors=problems,
             )
 
     # ------------------------------------------------------------------ run
-    def _run(self, execution_id: str, plan: dict[str, Any]) -> None:
+    def _run(
+        self, execution_id: str, plan: dict[str, Any], point: ResumePoint | None = None
+    ) -> None:
         topic = f"execution:{execution_id}"
         abort = self._abort[execution_id]
         try:
@@ -238,7 +262,8 @@ class ExecutionManager:
                 self._store.set_execution_status(execution_id, "aborted")
                 return
             self._hub.notify(topic)
-            self._set_robot_value(ROBOT_CONFIGURATION, plan["start"])
+            if point is None:
+                self._set_robot_value(ROBOT_CONFIGURATION, plan["start"])
 
             def on_step(entry: dict[str, Any]) -> None:
                 self._store.journal_append(execution_id, entry)
@@ -246,7 +271,11 @@ class ExecutionManager:
                 self._hub.notify(topic)
 
             outcome = self._robot.execute(
-                plan, on_step=on_step, should_abort=abort.is_set, **self._record_to(execution_id)
+                plan,
+                on_step=on_step,
+                should_abort=abort.is_set,
+                resume=None if point is None else point.to_json(),
+                **self._record_to(execution_id),
             )
             status: str = outcome.status
             error = outcome.error
@@ -349,13 +378,53 @@ class ExecutionManager:
         failed = {m: why for m, why in sorted(result.items()) if why is not None}
         return stopped, failed, aborted
 
+    # --------------------------------------------------------------- faults
+    def clear_faults(self, modules: list[str] | None) -> dict[str, Any]:
+        """The operator's explicit CLEAR_FAULTS (only this clears a latched fault):
+        to ``modules`` (every module when None), none of them in an execution.
+        Journalled in the robot's state (:data:`ROBOT_FAULT_CLEARINGS`).
+
+        Raises:
+            ApiProblem: an unknown module (409 unknown_module) or one in an execution
+                (409 module_busy).
+        """
+        known = self._robot.module_ids
+        if modules is not None:
+            unknown = sorted(set(modules) - set(known))
+            if unknown:
+                raise ApiProblem(
+                    "unknown_module",
+                    f"the robot has no module {', '.join(unknown)} "
+                    f"(robot: {', '.join(known) or 'none'})",
+                )
+        names = sorted(set(modules if modules is not None else known))
+        with self._lock:
+            busy = {m: self._busy[m] for m in names if m in self._busy}
+            if busy:
+                raise ApiProblem(
+                    "module_busy",
+                    "; ".join(f"module {m} is in execution {e}" for m, e in busy.items())
+                    + ": its faults end that execution; clear them after it",
+                )
+            result = self._robot.clear_faults(names)
+        entry = {"t": round(time.time(), 3), "modules": result}
+        log = list(self._store.robot_value(ROBOT_FAULT_CLEARINGS) or [])
+        self._set_robot_value(ROBOT_FAULT_CLEARINGS, [*log, entry][-FAULT_CLEARINGS_KEPT:])
+        self._latest = None  # the next GET /robot reads the devices again
+        return entry
+
+    def fault_clearings(self) -> list[dict[str, Any]]:
+        return list(self._store.robot_value(ROBOT_FAULT_CLEARINGS) or [])
+
     # ---------------------------------------------------------------- state
     def busy_modules(self) -> list[str]:
         with self._lock:
             return sorted(self._busy)
 
     def robot_configuration(self, readings: dict[str, ModuleReading]) -> dict[str, Any] | None:
-        """The robot's topology from the journal, joint states as ``readings`` measure."""
+        """The robot's topology from the journal, joint states as ``readings`` measure,
+        snapped to the last execution plan's state they are within the start tolerance
+        of (:mod:`api.service.robot_state`)."""
         config = self._store.robot_value(ROBOT_CONFIGURATION)
         if config is None:
             return None
@@ -364,8 +433,30 @@ class ExecutionManager:
             angles = [x for x in (r.slg_deg or ()) if x is not None]
             if r.ok and len(angles) == len(SLG_NAMES):
                 measured[m] = angles
-        out: dict[str, Any] = core.with_slg(config, measured)
+        states, rest = self._last_plan_states()
+        snapped, _ = snap_measured(
+            measured, [core.slg_of(config), *states], self._tolerance, preferred=rest
+        )
+        out: dict[str, Any] = core.with_slg(config, snapped)
         return out
+
+    def _last_plan_states(self) -> tuple[list[dict[str, list[float]]], dict[str, Any] | None]:
+        """Every state of the last execution's plan (kept while it stays the last), and
+        the one where its journal last confirmed the robot at rest."""
+        execution_id = self._store.last_execution_id()
+        row = None if execution_id is None else self._store.get_execution(execution_id)
+        if row is None:
+            return [], None
+        cached = self._plan_states
+        if cached is None or cached[0] != row["plan_id"]:
+            plan_row = self._store.get_plan(row["plan_id"])
+            plan = None if plan_row is None else plan_row["plan"]
+            cached = (row["plan_id"], plan, [] if not plan else plan_states(plan))
+            self._plan_states = cached
+        _, plan, states = cached
+        if not plan or not states:
+            return [], None
+        return states, states[rest_index(plan, row["journal"])]
 
     def stop(self, timeout_s: float = 5.0) -> None:
         """At shutdown: abort running executions and wait for their threads."""
