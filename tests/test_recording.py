@@ -154,7 +154,9 @@ def _angles(paper: _Run) -> None:
 def _frames_and_scene(paper: _Run) -> None:
     assert paper.path is not None
     plan = PlanDocument.model_validate(paper.doc)
-    done = next(e for e in paper.result.journal if e.event == "motion_done")
+    # the last frames drawn are of the last angles the journal measured (the finished
+    # entry carries the state the run ended in)
+    done = [e for e in paper.result.journal if isinstance(e.detail.get("slg_deg"), dict)][-1]
     goal = load_configuration(plan.goal, where="goal")
     slg = np.radians([done.detail["slg_deg"][m] for m in goal.module_ids])
     world = forward_kinematics(goal.topology, slg_rad=slg)

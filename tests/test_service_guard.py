@@ -155,7 +155,7 @@ def test_event_ids_out_of_range_are_400(client: TestClient) -> None:
 
 def test_openapi_declares_the_token_exactly_when_it_is_enforced(tmp_path: Path) -> None:
     robot_routes = {("/executions", "post"), ("/executions/{execution_id}/abort", "post")}
-    robot_routes.add(("/estop", "post"))
+    robot_routes |= {("/estop", "post"), ("/robot/clear-faults", "post")}
     for token in (None, TOKEN):
         with service_client(tmp_path / f"{token}.sqlite3", token=token) as c:
             spec = c.get("/openapi.json").json()
