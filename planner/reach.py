@@ -37,7 +37,7 @@ from planner.ik import IkOptions, solve_ik
 from planner.paths import PLANNERS
 from planner.reach_limits import binding_limit, reach_bound_mm, top_module
 from planner.reach_target import ReachTarget, TargetError, reach_residual, target_error
-from planner.sampling import densify, timed, verify
+from planner.sampling import timed
 from planner.space import MotionSpace
 from planner.transition import drop_parted, plan_densified
 from planner.validation import configuration_problems
@@ -224,20 +224,6 @@ def _solve(
     )
 
 
-def _straight(ctx: PlanContext, space: MotionSpace, q_goal: FloatArray) -> FloatArray | None:
-    """The straight motion in pose parameters, densified, when every sample of it is
-    valid (often so for an arm's motion: then OMPL is not needed); else None."""
-    dense = densify(
-        space, np.array([space.q0, q_goal]), max_step_rad=ctx.settings.motion.max_step_rad
-    )
-    try:
-        verify(space, dense)
-    except PathPlanningError:
-        return None
-    ctx.stats.extra["straight_motions"] = ctx.stats.extra.get("straight_motions", 0) + 1
-    return dense
-
-
 def _name(space: MotionSpace, end: tuple[int, int]) -> str:
     return f"{space.model.topology.module_ids[end[0]]}.{CONNECTORS[end[1]]}"
 
@@ -305,10 +291,8 @@ def reach(
             raise InvalidProblem(f"nothing can move connector {_name(space, end)}: loops hold it")
         _too_far(space, end, target, index)
         q_goal = _solve(ctx, space, end, target, index, options.ik)
-        try:
-            path = _straight(ctx, space, q_goal)
-            if path is None:
-                path = plan_densified(ctx, space, q_goal)
+        try:  # the straight motion when it is valid (planner.paths), else OMPL's
+            path = plan_densified(ctx, space, q_goal)
         except PathPlanningError as exc:
             raise NoPlanFound(f"target {index}: a valid joint state reaches it, but {exc}") from exc
         times, slg = timed(space, path, settings.motion)
