@@ -62,7 +62,13 @@ def test_a_reachable_target_is_reached_and_the_plan_replays_valid() -> None:
     assert math.degrees(math.acos(min(1.0, float(frame[:3, 0] @ target.x_axis)))) <= 1.0
     # the modules no motion touches keep their joint states; the plan starts at the start
     given = json.loads(CHAIN_4.read_text())["modules"]
-    assert [m["slg_deg"] for m in document.start["modules"]] == [m["slg_deg"] for m in given]
+    assert [m["id"] for m in document.start["modules"]] == [m["id"] for m in given]
+    np.testing.assert_allclose(  # read in rad and written in deg again: 1e-9 deg
+        [m["slg_deg"] for m in document.start["modules"]],
+        [m["slg_deg"] for m in given],
+        atol=1e-9,
+        rtol=0,
+    )
 
 
 def test_a_trajectory_is_one_rotation_per_target_each_reached() -> None:
