@@ -24,6 +24,9 @@ from topology.convert import configuration_from_document
 from topology.document import document_from_data
 from topology.plan import PlanDocument
 
+#: Released faces farther apart than this have parted (the simulator's closure tolerance).
+PART_MM = 3.0
+
 
 def world(configuration: Configuration) -> tuple[np.ndarray, np.ndarray, AssemblyPose]:
     """Poses (N, 5), centres (N, 3) and the world geometry by the reference kinematics."""
@@ -90,15 +93,22 @@ def check_plan(
             a = Port(step.connect.modules[0], step.connect.connectors[0])
             b = Port(step.connect.modules[1], step.connect.connectors[1])
             pending.add(_pair(a, b))
+        # touching pairs a new connection takes a face of (not the pair locked again)
+        parting = {t for t in touching - pending if any(set(t) & set(q) for q in pending)}
         for w, waypoint in enumerate(step.waypoints):
             assert set(waypoint.slg_deg) == set(step.modules), f"step {k} waypoint {w}: modules"
             current = current.with_joint_states(
                 {m: np.radians(v) for m, v in waypoint.slg_deg.items()}
             )
-            # a face about to be mated no longer touches the one it was released from
-            # (the motion parted them; the collision test would find it otherwise)
+            # a face about to be mated may still touch the one it was released from when
+            # the motion starts: the two stay exempt from each other while the new faces
+            # are apart, and the new pair is exempt only in the approach, where the old
+            # pair is checked like any other (the planner's rule, planner.transition)
             near = {t for t in touching if not any(set(t) & set(q) for q in pending)}
-            frames = _check_state(current, near | pending, f"step {k} waypoint {w}")
+            _, _, fk_now = world(current)
+            apart = any(face_errors(fk_now, *q, 0.0)[0] > PART_MM for q in pending)
+            exempt = near | (parting if parting and apart else pending)
+            frames = _check_state(current, exempt, f"step {k} waypoint {w}")
             slg = np.radians([waypoint.slg_deg[m] for m in step.modules])
             if previous is not None:
                 change = float(np.max(np.abs(slg - previous[1])))
@@ -108,6 +118,8 @@ def check_plan(
             previous = (waypoint.t_s, slg)
         if step.kind == "transition":
             assert step.connect is not None and step.release is not None
+            for t in parting:  # the old pair has parted where the new one is mated
+                assert face_errors(frames, *t, 0.0)[0] > PART_MM, f"step {k}: {t} still touch"
             ((a, b),) = pending
             deflection = math.radians(step.connect.deflection_deg)
             pos, axis, twist = face_errors(frames, a, b, deflection)

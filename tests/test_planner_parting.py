@@ -21,6 +21,7 @@ from planner.context import PlanState, StepDraft
 from planner.document import build_document
 from planner.transition import realize_transition
 from planner.walks import as_configuration, walk_context
+from tests.plan_checks import check_plan
 from tests.planner_problems import chain
 from topology.parts import Port
 
@@ -69,6 +70,7 @@ def test_a_face_touching_a_released_partner_mates_another_face() -> None:
     )
     report = replay(doc)
     assert report.ok, [s.violation for s in report.steps if not s.ok] or report.goal
+    check_plan(doc, as_configuration(after))  # the independent check of every waypoint
 
 
 @pytest.mark.slow
