@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from api.cli._common import print_json
+from api.cli._common import print_json, save_plot
 from topology.errors import InputError
 
 __all__ = ["register_chain_helix"]
@@ -49,12 +49,7 @@ def _plot(result: Any, path: Path) -> None:
     ax.set_title(f"End connector of a chain of {result.modules} on the helix (HAPID)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=120)
-    except OSError as exc:
-        raise InputError(f"--plot {path}: cannot write: {exc}") from exc
-    finally:
-        plt.close(fig)
+    save_plot(fig, path)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -86,3 +86,19 @@ def print_json(value: Any) -> None:
     """One JSON document on stdout."""
     json.dump(value, sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
+
+
+def save_plot(fig: Any, path: Any) -> None:
+    """Write a matplotlib figure to ``path`` (a ``--plot`` argument) and close it.
+
+    Raises:
+        InputError: the file cannot be written.
+    """
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.savefig(path, dpi=120)
+    except OSError as exc:
+        raise InputError(f"--plot {path}: cannot write: {exc}") from exc
+    finally:
+        plt.close(fig)

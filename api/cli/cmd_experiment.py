@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from api.cli._chain_helix import register_chain_helix
-from api.cli._common import print_json
+from api.cli._common import print_json, save_plot
 from hw_bridge.helix import HelixResult, run_helix
 from kinematics.module import pose_to_vectors
 from topology.errors import InputError
@@ -62,12 +62,7 @@ def _plot(results: list[HelixResult], path: Path) -> None:
     ax.set_title("Connector C on the helix (HAPID, simulated module)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=120)
-    except OSError as exc:
-        raise InputError(f"--plot {path}: cannot write: {exc}") from exc
-    finally:
-        plt.close(fig)
+    save_plot(fig, path)
 
 
 def run_helix_command(args: argparse.Namespace) -> int:
