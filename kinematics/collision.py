@@ -20,13 +20,16 @@ interference is the module constraints' business (:mod:`kinematics.constraints`)
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
+import numpy.typing as npt
 
-from kinematics._types import BoolArray, FloatArray
+from kinematics._collision_kernel import body_parameters, collision_free_kernel
+from kinematics._types import BoolArray, FloatArray, Frames
 from kinematics.assembly import AssemblyPose
 from kinematics.collision_body import DEFAULT_BODY, BodyElements, BodyModel, body_elements
 from kinematics.collision_geometry import (
@@ -35,8 +38,18 @@ from kinematics.collision_geometry import (
     segment_segment_distance,
 )
 from kinematics.constants import CONNECTOR_INDEX
+from topology.configuration import Topology
 
-__all__ = ["DEFAULT_BODY", "BodyModel", "Contact", "collision_free", "find_collisions"]
+__all__ = [
+    "DEFAULT_BODY",
+    "BodyModel",
+    "Contact",
+    "collision_free",
+    "collision_free_frames",
+    "collision_free_reference",
+    "find_collisions",
+    "mated_codes",
+]
 
 
 _N_PUCKS: Final = 8
@@ -86,6 +99,41 @@ class _Hits:
 def collision_free(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> BoolArray:
     """True where no two modules overlap and no module is below the base plane; (...).
 
+    Compiled (:mod:`kinematics._collision_kernel`), state by state, each stopping at
+    its first collision; the same model and numbers as
+    :func:`collision_free_reference`.
+    """
+    mated, docked = mated_codes(pose.configuration.topology)
+    return collision_free_frames(pose.module_frames, pose.connector_frames, mated, docked, body)
+
+
+def collision_free_frames(
+    module_frames: Frames,
+    connector_frames: Frames,
+    mated: npt.NDArray[np.intp],
+    docked: BoolArray,
+    body: BodyModel = DEFAULT_BODY,
+) -> BoolArray:
+    """:func:`collision_free` on frames (..., N, 4, 4) and (..., N, 4, 4, 4) with the
+    mated codes and docked connectors of :func:`mated_codes` (computed once by a caller
+    that tests many states of one topology)."""
+    batch_shape = module_frames.shape[:-3]
+    n = module_frames.shape[-3]
+    centres = np.ascontiguousarray(module_frames[..., :3, 3].reshape(-1, n, 3))
+    axes = np.ascontiguousarray(connector_frames[..., :3, 2].reshape(-1, n, 4, 3))
+    free = collision_free_kernel(centres, axes, mated.astype(np.int64), docked, _parameters(body))
+    out: BoolArray = free.reshape(batch_shape)
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _parameters(body: BodyModel) -> FloatArray:
+    return body_parameters(body)
+
+
+def collision_free_reference(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> BoolArray:
+    """:func:`collision_free` in batch-first numpy (the compiled kernel's test oracle).
+
     Stops testing a batch state at its first collision (cheap tests first), so
     colliding states cost less than free ones.
     """
@@ -127,9 +175,8 @@ def find_collisions(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> li
     return contacts
 
 
-def _mated_codes(pose: AssemblyPose) -> tuple[np.ndarray, np.ndarray]:
+def mated_codes(topo: Topology) -> tuple[np.ndarray, np.ndarray]:
     """Per module and connector: the mated module*4+connector (-1 free), and docked."""
-    topo = pose.configuration.topology
     n = len(topo.module_ids)
     mated = np.full((n, 4), -1, dtype=np.intp)
     docked = np.zeros((n, 4), dtype=bool)
@@ -148,7 +195,7 @@ def _mated_codes(pose: AssemblyPose) -> tuple[np.ndarray, np.ndarray]:
 
 def _hits(pose: AssemblyPose, body: BodyModel, *, first_only: bool) -> _Hits:
     el = body_elements(pose, body)
-    mated, docked = _mated_codes(pose)
+    mated, docked = mated_codes(pose.configuration.topology)
     plane = _plane_hits(el, body, docked)
     hit_states = np.zeros(el.module_centres.shape[0], dtype=bool)
     hit_states[plane[0]] = True

@@ -20,9 +20,7 @@ from typing import Final
 import numpy as np
 
 from kinematics._types import BoolArray, Frames
-from kinematics.alignment import measure_alignment
-from kinematics.assembly import AssemblyPose
-from kinematics.collision import DEFAULT_BODY, BodyModel, collision_free
+from kinematics.collision import DEFAULT_BODY, BodyModel, collision_free_frames, mated_codes
 from topology.configuration import Configuration, Topology
 from topology.errors import StructureError
 from topology.parts import Connection
@@ -61,21 +59,12 @@ class Collider:
         self._configuration = Configuration(exempt, np.full((n, 6), 2.0))
         self._n = n
         self.body = body
-        one = np.eye(4)
-        self._closure = measure_alignment(one, one)
+        # which faces are exempt, once for every state tested
+        self._mated, self._docked = mated_codes(exempt)
 
     def free(self, centre_T: Frames, conn_T: Frames) -> BoolArray:
         """True where nothing collides; frames (..., N, 4, 4) and (..., N, 4, 4, 4)."""
-        batch = centre_T.shape[:-3]
-        pose = AssemblyPose(
-            self._configuration,
-            centre_T,
-            conn_T,
-            np.zeros((*batch, self._n, 5)),
-            np.zeros((*batch, self._n)),
-            self._closure,
-        )
-        return collision_free(pose, body=self.body)
+        return collision_free_frames(centre_T, conn_T, self._mated, self._docked, self.body)
 
 
 def collider_or_none(
