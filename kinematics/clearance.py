@@ -19,7 +19,7 @@ import numpy as np
 
 from kinematics._types import FloatArray
 from kinematics.assembly import AssemblyPose
-from kinematics.collision import _N_PUCKS, _element_gaps, _mated_codes
+from kinematics.collision import _N_PUCKS, _element_gaps, mated_codes
 from kinematics.collision_body import DEFAULT_BODY, BodyElements, BodyModel, body_elements
 
 __all__ = ["BodyGaps", "smallest_gaps"]
@@ -46,7 +46,7 @@ class BodyGaps:
 def smallest_gaps(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> BodyGaps:
     """The smallest module-module gap and base-plane height of every batch state (mm)."""
     el = body_elements(pose, body)
-    mated, docked = _mated_codes(pose)
+    mated, docked = mated_codes(pose.configuration.topology)
     states, n, elements = el.radii.shape
     height = el.lowest_z - body.plane_z_mm
     height[:, :, :_N_PUCKS] = np.where(

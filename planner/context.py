@@ -33,6 +33,10 @@ class PlanSettings:
 
     Attributes:
         ompl_planner: the OMPL planner of every motion.
+        fallback_planner: the planner tried, with as much work again, on a motion
+            ``ompl_planner`` did not solve (None: none). BKPIECE1 with a short range
+            (``fallback_range_rad``) solves the motions into an alignment that sits
+            against the module constraints, where RRTConnect's long extensions fail.
         motion_checks: OMPL's work for one motion, in states checked (solving; a
             quarter more for simplifying). Work, not time, ends a motion's search, so
             that the same seed gives the same plan however busy the machine is.
@@ -50,6 +54,8 @@ class PlanSettings:
     """
 
     ompl_planner: str = "RRTConnect"
+    fallback_planner: str | None = "BKPIECE1"
+    fallback_range_rad: float = 0.5
     motion_checks: int = 80_000
     motion_time_s: float = 45.0
     resolution_rad: float = math.radians(1.0)

@@ -2,10 +2,18 @@
 
 The caller states the problem as a *batched* residual ``r(Q) -> (B, m)`` for states
 ``Q`` of shape (B, d): the Jacobian comes from forward differences evaluated in one
-batch of ``d + 1`` states (a single forward-kinematics call), and
-``scipy.optimize.least_squares`` (trust-region reflective, within the bounds) does
-the rest. Constraints enter the residual as penalties on their margins; ``accept``
-decides, with the exact predicates, whether a solution counts.
+batch of ``d + 1`` states (a single forward-kinematics call), and a bounded
+Levenberg-Marquardt iteration (:func:`_levenberg_marquardt`: damped Gauss-Newton steps
+projected into the bounds, variables pushed against a bound held there) does the
+rest for the perturbed starts; the first start, from which the solution nearest the
+current state is found, keeps ``scipy.optimize.least_squares`` (trust-region
+reflective), which stalls less on a chain folding back on itself. scipy's method alone
+was the planner's solver before: its per-iteration overhead (an SVD and Python
+bookkeeping, about 3 ms an iteration for 20 variables) was most of the planner's
+inverse-kinematics time; with the damped iteration on the other starts, and more of
+them, as many solutions are found in about half the time. Constraints
+enter the residual as penalties on their margins; ``accept`` decides, with the exact
+predicates, whether a solution counts.
 
 The first start is the given state (the solution nearest the current joint state is
 found first); the others perturb it with growing, seeded noise.
@@ -34,18 +42,19 @@ class IkOptions:
     Attributes:
         starts: number of starts (the first is the given state).
         max_nfev: residual evaluations per start.
-        spread_rad: standard deviation of the last start's perturbation; the others
-            grow linearly up to it.
+        spread_rad: standard deviation of the widest start's perturbation; the
+            starts grow linearly up to it over ``spread_starts`` starts, then stay.
         fd_step: forward-difference step of the Jacobian, in rad.
         give_up_after: starts after which a hopeless problem is abandoned ...
         give_up_score: ... when the best ``score`` so far is still above this.
     """
 
-    starts: int = 6
+    starts: int = 14
     max_nfev: int = 40
     spread_rad: float = 0.6
+    spread_starts: int = 5
     fd_step: float = 1e-6
-    give_up_after: int = 3
+    give_up_after: int = 5
     give_up_score: float = 15.0
 
 
@@ -149,21 +158,87 @@ def _multistart(
         if s == 0:
             x0 = start
         else:
-            scale = options.spread_rad * s / max(1, options.starts - 1)
+            scale = options.spread_rad * min(1.0, s / max(1, options.spread_starts))
             x0 = np.clip(start + rng.normal(0.0, scale, d), lo, hi)
-        result = least_squares(
-            value,
-            x0,
-            jac=jacobian,
-            bounds=(lo, hi_safe),
-            method="trf",
-            max_nfev=options.max_nfev,
-            x_scale=1.0,
-        )
-        q = np.clip(result.x, lo, hi)
+        if s == 0:  # the nearest solution: the trust-region method, which stalls less
+            x = least_squares(
+                value,
+                x0,
+                jac=jacobian,
+                bounds=(lo, hi_safe),
+                method="trf",
+                max_nfev=options.max_nfev,
+                x_scale=1.0,
+            ).x
+        else:  # the perturbed starts: the cheaper damped iteration
+            x = _levenberg_marquardt(value, jacobian, x0, lo, hi_safe, options.max_nfev)
+        q = np.clip(x, lo, hi)
         if accept(q):
             return IkOutcome(q, q, scored(q))
         sc = scored(q)
         if sc < best:
             best_q, best = q, sc
     return IkOutcome(None, best_q, best)
+
+
+def _levenberg_marquardt(
+    value: Callable[[FloatArray], FloatArray],
+    jacobian: Callable[[FloatArray], FloatArray],
+    x0: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    max_nfev: int,
+) -> FloatArray:
+    """Minimise ``|value(x)|^2`` within the bounds from ``x0``; at most ``max_nfev``
+    residual evaluations (the Jacobian's not counted, as scipy counts them).
+
+    Each iteration solves ``(J^T J + lam s I) dx = -J^T r`` (``s`` the mean of the
+    diagonal of ``J^T J``: Levenberg's damping, which found more solutions here than
+    Marquardt's per-variable scaling), clips the step into the bounds and keeps it when
+    the cost falls (then ``lam`` shrinks fivefold), else grows ``lam`` threefold and
+    tries again. Stops when the cost, the step or the relative
+    decrease becomes negligible (scipy's default tolerances, 1e-8).
+    """
+    x = x0.copy()
+    r = value(x)
+    cost = float(r @ r)
+    nfev, lam = 1, 1e-5
+    while nfev < max_nfev and cost > 1e-16:
+        jac = jacobian(x)
+        grad = jac.T @ r
+        normal = jac.T @ jac
+        damping = np.eye(len(x)) * max(float(np.trace(normal)) / len(x), 1e-9)
+        improved = False
+        # variables held at a bound that the descent pushes against stay there (an
+        # active set): the others take the damped step
+        blocked = ((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0))
+        free = ~blocked
+        while nfev < max_nfev:
+            step = np.zeros_like(x)
+            try:
+                sub = normal[np.ix_(free, free)] + lam * damping[np.ix_(free, free)]
+                step[free] = np.linalg.solve(sub, -grad[free])
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            x_new = np.clip(x + step, lo, hi)
+            moved = x_new - x
+            if float(np.linalg.norm(moved)) <= 1e-8 * (1e-8 + float(np.linalg.norm(x))):
+                return x  # the step vanished: a minimum (or a corner of the bounds)
+            r_new = value(x_new)
+            nfev += 1
+            cost_new = float(r_new @ r_new)
+            if cost_new < cost:
+                decrease = (cost - cost_new) / cost
+                x, r, cost = x_new, r_new, cost_new
+                lam = max(lam / 5.0, 1e-12)
+                improved = True
+                if decrease < 1e-8:
+                    return x
+                break
+            lam *= 3.0
+            if lam > 1e12:
+                return x
+        if not improved:
+            break
+    return x

@@ -62,6 +62,8 @@ def plan_motion(
     simplify: bool = True,
     valid_batch: Callable[[FloatArray], npt.NDArray[np.bool_]] | None = None,
     max_checks: int | None = None,
+    range_rad: float | None = None,
+    try_straight: bool = True,
 ) -> FloatArray:
     """A path of states (n, d) from ``q_start`` to ``q_goal``, every motion valid.
 
@@ -84,6 +86,9 @@ def plan_motion(
             after this many, simplifying after a quarter more. A work budget, unlike a
             time budget, stops at the same point on a busy machine as on an idle one,
             so the same seed gives the same path. None: time alone.
+        range_rad: the planner's longest extension (``setRange``); None: OMPL's
+            default (a fifth of the state space's extent).
+        try_straight: try the straight motion first (with ``valid_batch``).
 
     Returns:
         (n, d) states, the first ``q_start`` and the last ``q_goal``: the straight
@@ -108,7 +113,7 @@ def plan_motion(
     if stats is None:
         stats = RunStats()
     checked = [0]
-    if valid_batch is not None:
+    if valid_batch is not None and try_straight:
         direct = _straight(start, goal, resolution_rad, valid_batch, checked)
         if direct is not None:
             stats.extra["straight_motions"] = stats.extra.get("straight_motions", 0) + 1
@@ -122,7 +127,7 @@ def plan_motion(
             goal,
             is_valid,
             (lo, hi),
-            planner,
+            (planner, range_rad),
             (time_limit_s, resolution_rad),
             max(1, int(seed) % (2**31 - 1)),
             budget,
@@ -169,7 +174,7 @@ def _solve(
     goal: FloatArray,
     is_valid: Callable[[FloatArray], bool],
     box: tuple[FloatArray, FloatArray],
-    planner: str,
+    planner_range: tuple[str, float | None],
     limits: tuple[float, float],
     seed: int,
     budget: Budget | None,
@@ -184,6 +189,7 @@ def _solve(
 
     lo, hi = box
     time_limit_s, resolution_rad = limits
+    planner, range_rad = planner_range
     _quiet()
     ou.RNG.setSeed(seed)
     d = len(start)
@@ -213,7 +219,10 @@ def _solve(
     for k in range(d):
         a[k], b[k] = float(start[k]), float(goal[k])
     setup.setStartAndGoalStates(a, b)
-    setup.setPlanner(getattr(og, planner)(info))
+    chosen = getattr(og, planner)(info)
+    if range_rad is not None:
+        chosen.setRange(float(range_rad))
+    setup.setPlanner(chosen)
     deadline = time.monotonic() + time_limit_s
     work_limit = max_checks
 

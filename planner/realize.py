@@ -386,7 +386,7 @@ def _close_loops(
         upper=-lo,
         accept=accept,
         rng=rng,
-        options=IkOptions(starts=4, max_nfev=60, give_up_after=4),
+        options=IkOptions(starts=4, max_nfev=60, spread_starts=3, give_up_after=4),
     )
     if outcome.q is not None:
         return poses_of(outcome.q[None])[0], 0.0

@@ -250,21 +250,7 @@ def plan_densified(ctx: PlanContext, space: MotionSpace, q_goal: FloatArray) -> 
     settings = ctx.settings
     resolution = settings.resolution_rad
     for attempt in range(2):
-        path = plan_motion(
-            space.q0,
-            q_goal,
-            space.is_valid,
-            lower=space.lower,
-            upper=space.upper,
-            planner=settings.ompl_planner,
-            time_limit_s=min(settings.motion_time_s, max(ctx.budget.remaining_s(), 1e-3)),
-            resolution_rad=resolution,
-            seed=ctx.ompl_seed(),
-            budget=ctx.budget,
-            stats=ctx.stats,
-            valid_batch=space.valid_batch,
-            max_checks=settings.motion_checks,
-        )
+        path = _ompl_with_fallback(ctx, space, q_goal, resolution)
         dense = densify(space, path, max_step_rad=settings.motion.max_step_rad)
         try:
             verify(space, dense)
@@ -273,6 +259,41 @@ def plan_densified(ctx: PlanContext, space: MotionSpace, q_goal: FloatArray) -> 
             if attempt == 1:
                 raise
             resolution /= 4.0
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _ompl_with_fallback(
+    ctx: PlanContext, space: MotionSpace, q_goal: FloatArray, resolution_rad: float
+) -> FloatArray:
+    """The settings' OMPL planner, then its fallback planner on the same motion."""
+    settings = ctx.settings
+    tries: list[tuple[str, float | None]] = [(settings.ompl_planner, None)]
+    fallback = settings.fallback_planner
+    if fallback is not None and fallback != settings.ompl_planner:
+        tries.append((fallback, settings.fallback_range_rad))
+    for k, (name, range_rad) in enumerate(tries):
+        try:
+            return plan_motion(
+                space.q0,
+                q_goal,
+                space.is_valid,
+                lower=space.lower,
+                upper=space.upper,
+                planner=name,
+                time_limit_s=min(settings.motion_time_s, max(ctx.budget.remaining_s(), 1e-3)),
+                resolution_rad=resolution_rad,
+                seed=ctx.ompl_seed(),
+                budget=ctx.budget,
+                stats=ctx.stats,
+                valid_batch=space.valid_batch,
+                max_checks=settings.motion_checks,
+                range_rad=range_rad,
+                try_straight=k == 0,
+            )
+        except PathPlanningError:
+            if k == len(tries) - 1:
+                raise
+            ctx.stats.extra["fallback_motions"] = ctx.stats.extra.get("fallback_motions", 0) + 1
     raise AssertionError("unreachable")  # pragma: no cover
 
 

@@ -25,9 +25,9 @@ from tests.plan_checks import check_plan
 from tests.planner_problems import chain
 from topology.parts import Port
 
-#: The walk chain8_k3_s1's moves, in another order: m8 first, then m6, then m5, whose
-#: connector C still touches m6's input when it is asked to mate m7.B.
-MOVES = (("m8", "B", "m6", "A", 1), ("m6", "B", "m3", "A", 1), ("m5", "C", "m7", "B", 0))
+#: The walk chain8_k3_s1's moves, in another order: m6 first, then m5, whose connector
+#: C still touches m6's input when it is asked to mate m7.B, then m8.
+MOVES = (("m6", "B", "m3", "A", 1), ("m5", "C", "m7", "B", 0), ("m8", "B", "m6", "A", 1))
 
 
 def _spec(state: PlanState, move: tuple[str, str, str, str, int]) -> TransitionSpec:
@@ -53,7 +53,7 @@ def _walk() -> tuple[list[PlanState], list[StepDraft]]:
 
 def test_a_face_touching_a_released_partner_mates_another_face() -> None:
     states, drafts = _walk()
-    before, after = states[2], states[3]
+    before, after = states[1], states[2]
     held = Port("m5", "C")
     assert any(held in c.ports for c in before.touching), "m5.C should still touch m6"
     # the released pair is gone once m5.C has mated m7.B
@@ -63,7 +63,7 @@ def test_a_face_touching_a_released_partner_mates_another_face() -> None:
     doc = build_document(
         chain(8),
         as_configuration(after),
-        drafts,
+        drafts[:2],
         stats={},
         seed=0,
         motion=walk_context(0).settings.motion,

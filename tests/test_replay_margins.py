@@ -19,7 +19,7 @@ import pytest
 
 from kinematics.assembly import forward_kinematics
 from kinematics.clearance import smallest_gaps
-from kinematics.collision import _N_PUCKS, _element_gaps, _mated_codes
+from kinematics.collision import _N_PUCKS, _element_gaps, mated_codes
 from kinematics.collision_body import DEFAULT_BODY, body_elements
 from kinematics.constants import CONNECTOR_INDEX, SLG_INDEX
 from kinematics.constraints import ConstraintLimits
@@ -58,7 +58,7 @@ def test_smallest_gap_is_the_smallest_of_every_element_pair() -> None:
         cfg = parse_configuration((EXAMPLES / name).read_text())
         pose = forward_kinematics(cfg)
         el = body_elements(pose, DEFAULT_BODY)
-        mated, _ = _mated_codes(pose)
+        mated, _ = mated_codes(pose.configuration.topology)
         n, e = el.radii.shape[1:]
         rows = []
         for i in range(n):
