@@ -164,13 +164,15 @@ def _module_connections(topology: Topology) -> list[Connection]:
     return [c for c in topology.connections if not c.a.is_dock and not c.b.is_dock and c.locked]
 
 
-@dataclass(frozen=True)
+@dataclass(eq=False)
 class TopologyCounts:
     """What the heuristics count in one topology (see :class:`GoalMeasure`)."""
 
     connections: Counter[Hashable]
     signatures: dict[str, tuple[Hashable, ...]]
     signature_counts: Counter[Hashable]
+    #: (connections, signatures) the goal has and these lack, once computed
+    missing: tuple[int, int] | None = None
 
 
 class GoalMeasure:
@@ -241,15 +243,18 @@ class GoalMeasure:
         return max(_missing(self._goal_counts, c.connections), -(-missing // 3))
 
     def child_measures(self, counts: TopologyCounts, spec: TransitionSpec) -> tuple[int, int]:
-        """(heuristic, missing module signatures) after ``spec``, from the parent's counts."""
-        after = counts.connections.copy()
+        """(heuristic, missing module signatures) after ``spec``, from the parent's counts.
+
+        Incremental: only the entries the transition changes are looked at (two
+        attachments and three signatures), against the parent's missing counts.
+        """
+        base_conn, base_sig = self._base_missing(counts)
         if self._oriented:
-            after[(spec.parent.connector, spec.mover_input, spec.released_quarters)] -= 1
-            after[(spec.target_connector, spec.mover_connector, spec.deflection_quarters)] += 1
+            released: Hashable = (spec.parent.connector, spec.mover_input, spec.released_quarters)
+            made: Hashable = (spec.target_connector, spec.mover_connector, spec.deflection_quarters)
         else:
-            after[self._code(spec.released)] -= 1
-            after[self._code(spec.connection)] += 1
-        h_conn = _missing(self._goal_counts, after)
+            released, made = self._code(spec.released), self._code(spec.connection)
+        h_conn = base_conn + _delta(self._goal_counts, counts.connections, {released: -1, made: +1})
         q_old, q_new = spec.released_quarters, spec.deflection_quarters
         mover_in = Port(spec.mover, spec.mover_input)
         mover_new = Port(spec.mover, spec.mover_connector)
@@ -267,12 +272,22 @@ class GoalMeasure:
                 sig[spec.target], None, self._end(spec.target_connector, mover_new, q_new)
             ),
         }
-        sigs = counts.signature_counts.copy()
+        change: dict[Hashable, int] = {}
         for module, ends in changed.items():
-            sigs[sig[module]] -= 1
-            sigs[tuple(sorted(ends, key=repr))] += 1
-        missing = _missing(self._goal_signatures, sigs)
+            old, new = sig[module], tuple(sorted(ends, key=repr))
+            change[old] = change.get(old, 0) - 1
+            change[new] = change.get(new, 0) + 1
+        missing = base_sig + _delta(self._goal_signatures, counts.signature_counts, change)
         return max(h_conn, -(-missing // 3)), missing
+
+    def _base_missing(self, counts: TopologyCounts) -> tuple[int, int]:
+        """The goal connections and signatures ``counts`` lacks (kept with the counts)."""
+        if counts.missing is None:
+            counts.missing = (
+                _missing(self._goal_counts, counts.connections),
+                _missing(self._goal_signatures, counts.signature_counts),
+            )
+        return counts.missing
 
     def key(self, topology: Topology) -> Hashable:
         """Equal for topologies the search must treat as one node."""
@@ -299,3 +314,14 @@ def _swap(
 
 def _missing(goal: Counter[Hashable], have: Counter[Hashable]) -> int:
     return sum(max(0, n - have.get(k, 0)) for k, n in goal.items())
+
+
+def _delta(goal: Counter[Hashable], have: Counter[Hashable], change: dict[Hashable, int]) -> int:
+    """How :func:`_missing` changes when ``have`` changes by ``change`` (a few keys)."""
+    out = 0
+    for k, d in change.items():
+        if d == 0:
+            continue
+        g, h = goal.get(k, 0), have.get(k, 0)
+        out += max(0, g - h - d) - max(0, g - h)
+    return out

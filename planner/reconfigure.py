@@ -144,6 +144,9 @@ def _repair_distance(
     )
 
 
+#: Inverse-kinematics attempts for a goal move (each from a start perturbed more).
+GOAL_MOVE_ATTEMPTS = 3
+
 #: Alignments tried for one transition whose motion OMPL cannot plan (the first included).
 ALIGNMENTS_PER_TRANSITION = 3
 
@@ -242,11 +245,14 @@ def plan(
 
     def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
         prepared = prepare(node.state, spec)
-        if prepared is None and spec.attempt == 0 and matched and matched.is_goal_move(spec):
-            # a goal move is worth a second inverse kinematics from another start (it is
-            # a local solve: the first start, the current state, can sit in a bad basin)
+        if spec.attempt == 0 and matched and matched.is_goal_move(spec):
+            # a goal move is worth more inverse kinematics from other starts (it is a
+            # local solve: the first start, the current state, can sit in a bad basin)
             # before the search turns to detours, of which there are many
-            prepared = prepare(node.state, replace(spec, attempt=1))
+            for again in range(1, GOAL_MOVE_ATTEMPTS):
+                if prepared is not None:
+                    break
+                prepared = prepare(node.state, replace(spec, attempt=again))
         return None if prepared is None else _Node(prepared.after, prepared)
 
     def confirm(parent: _Node, node: _Node) -> _Node | None:

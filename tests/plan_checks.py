@@ -134,6 +134,10 @@ def check_plan(
             current = current.with_topology(topo)
             touching.add(_pair(old.a, old.b))
             touching.discard(_pair(a, b))  # touching faces locked again
+        # released faces that the step's motion parted are free again (as the simulator
+        # and the planner forget them)
+        _, _, fk_end = world(current)
+        touching = {t for t in touching if face_errors(fk_end, *t, 0.0)[0] <= PART_MM}
     assert same_topology(current.topology, goal.topology.locked_only()), (
         "the plan does not end at the goal"
     )
