@@ -73,3 +73,64 @@ def test_too_little_work_is_a_clear_failure() -> None:
 def test_an_invalid_goal_is_refused_before_planning() -> None:
     with pytest.raises(PathPlanningError, match="goal state is not valid"):
         plan_motion(START, np.array([0.5, 0.5]), free, lower=LOWER, upper=UPPER)
+
+
+def test_a_short_range_keeps_every_extension_short() -> None:
+    def longest_step(range_rad: float | None) -> float:
+        path = plan_motion(
+            START,
+            GOAL,
+            free,
+            lower=LOWER,
+            upper=UPPER,
+            planner="BKPIECE1",
+            time_limit_s=30.0,
+            resolution_rad=0.01,
+            seed=5,
+            max_checks=200_000,
+            range_rad=range_rad,
+            simplify=False,
+        )
+        assert max(q[1] for q in path) >= 0.8  # round the wall
+        return float(np.linalg.norm(np.diff(path, axis=0), axis=1).max())
+
+    # BKPIECE1 extends at most the range, and joins its two trees within about one more
+    assert longest_step(0.05) <= 2 * 0.05
+    assert longest_step(None) > 2 * 0.05  # OMPL's default: a fifth of the extent
+
+
+def test_a_motion_the_first_planner_misses_goes_to_the_fallback(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import planner.transition as transition
+    from planner.walks import walk_context
+
+    calls: list[dict[str, object]] = []
+
+    def fake(q_start: np.ndarray, q_goal: np.ndarray, is_valid: object, **kw: object) -> np.ndarray:
+        calls.append(kw)
+        if len(calls) == 1:
+            raise PathPlanningError("no path")
+        return np.array([q_start, q_goal])
+
+    class Space:
+        q0, lower, upper = START, LOWER, UPPER
+
+        @staticmethod
+        def is_valid(q: np.ndarray) -> bool:
+            return free(q)
+
+        @staticmethod
+        def valid_batch(q: np.ndarray) -> np.ndarray:
+            return np.array([free(x) for x in np.atleast_2d(q)])
+
+    monkeypatch.setattr(transition, "plan_motion", fake)
+    ctx = walk_context(0)
+    path = transition._ompl_with_fallback(ctx, Space(), GOAL, 0.01)  # type: ignore[arg-type]
+    assert np.array_equal(path[-1], GOAL)
+    first, second = calls
+    assert first["planner"] == "RRTConnect" and first["range_rad"] is None
+    assert second["planner"] == "BKPIECE1" and second["range_rad"] == 0.5
+    assert second["try_straight"] is False  # the straight motion was tried once already
+    assert second["max_checks"] == first["max_checks"]  # as much work again
+    assert ctx.stats.extra["fallback_motions"] == 1
