@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Hashable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from planner.assembly import AssemblyModel
@@ -173,6 +173,10 @@ class TopologyCounts:
     signature_counts: Counter[Hashable]
     #: (connections, signatures) the goal has and these lack, once computed
     missing: tuple[int, int] | None = None
+    #: per mover: its signature's other ends, its parent, the parent's new signature
+    release: dict[str, tuple[list[Hashable], str, tuple[Hashable, ...]]] = field(
+        default_factory=dict
+    )
 
 
 class GoalMeasure:
@@ -225,7 +229,7 @@ class GoalMeasure:
                     ends[end.node].append(
                         self._end(str(end.connector), other, c.deflection_quarters)
                     )
-        signatures = {m: tuple(sorted(v, key=repr)) for m, v in ends.items()}
+        signatures = {m: tuple(sorted(v)) for m, v in ends.items()}  # type: ignore[type-var]
         if self._oriented and not topology.tree.off_tree:
             connections = _attachments(topology)
         else:
@@ -255,26 +259,34 @@ class GoalMeasure:
         else:
             released, made = self._code(spec.released), self._code(spec.connection)
         h_conn = base_conn + _delta(self._goal_counts, counts.connections, {released: -1, made: +1})
-        q_old, q_new = spec.released_quarters, spec.deflection_quarters
-        mover_in = Port(spec.mover, spec.mover_input)
-        mover_new = Port(spec.mover, spec.mover_connector)
-        target_new = Port(spec.target, spec.target_connector)
-        parent = str(spec.parent.node)
         sig = counts.signatures
-        changed = {
-            spec.mover: _swap(
-                sig[spec.mover],
-                self._end(spec.mover_input, spec.parent, q_old),
-                self._end(spec.mover_connector, target_new, q_new),
-            ),
-            parent: _swap(sig[parent], self._end(str(spec.parent.connector), mover_in, q_old)),
-            spec.target: _swap(
-                sig[spec.target], None, self._end(spec.target_connector, mover_new, q_new)
-            ),
-        }
+        # the release side depends on the mover alone: once per node and mover
+        release = counts.release.get(spec.mover)
+        if release is None:
+            parent = str(spec.parent.node)
+            mover_in = Port(spec.mover, spec.mover_input)
+            kept = _swap(
+                sig[spec.mover], self._end(spec.mover_input, spec.parent, spec.released_quarters)
+            )
+            parent_end = self._end(str(spec.parent.connector), mover_in, spec.released_quarters)
+            parent_sig = tuple(sorted(_swap(sig[parent], parent_end)))  # type: ignore[type-var]
+            release = (kept, parent, parent_sig)
+            counts.release[spec.mover] = release
+        kept, parent, parent_sig = release
+        q_new = spec.deflection_quarters
+        target_new = Port(spec.target, spec.target_connector)
+        mover_new = Port(spec.mover, spec.mover_connector)
+        mover_sig = tuple(sorted([*kept, self._end(spec.mover_connector, target_new, q_new)]))  # type: ignore[type-var]
+        target_sig = tuple(
+            sorted([*sig[spec.target], self._end(spec.target_connector, mover_new, q_new)])  # type: ignore[type-var]
+        )
         change: dict[Hashable, int] = {}
-        for module, ends in changed.items():
-            old, new = sig[module], tuple(sorted(ends, key=repr))
+        for module, new in (
+            (spec.mover, mover_sig),
+            (parent, parent_sig),
+            (spec.target, target_sig),
+        ):
+            old = sig[module]
             change[old] = change.get(old, 0) - 1
             change[new] = change.get(new, 0) + 1
         missing = base_sig + _delta(self._goal_signatures, counts.signature_counts, change)

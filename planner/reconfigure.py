@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from kinematics.constants import CONNECTOR_INDEX
 from kinematics.module import slg_to_pose
 from planner.budget import Budget, RunStats
 from planner.candidates import GoalMeasure, TransitionSpec, apply_transition, transition_candidates
@@ -37,7 +38,7 @@ from planner.validation import configuration_problems
 from topology.canonical import module_mapping
 from topology.configuration import Configuration, Topology
 from topology.errors import InvalidProblem, NoPlanFound
-from topology.parts import Connection, Port
+from topology.parts import Connection
 from topology.plan import GoalMatch, PlanDocument
 
 __all__ = ["plan"]
@@ -107,18 +108,25 @@ def _expand(
         counts = measure.counts(state.topology)
         centres, conn_T = model.frames(state.poses)
         topo = state.topology
+        # plain floats: the distances below are taken once per candidate (thousands)
+        faces = {
+            (m, c): tuple(conn_T[i, k, :3, 3].tolist())
+            for i, m in enumerate(topo.module_ids)
+            for c, k in CONNECTOR_INDEX.items()
+        }
+        where = {m: tuple(centres[i].tolist()) for i, m in enumerate(topo.module_ids)}
         wrong = matched.out_of_place(topo) if matched is not None else {}
         for spec in transition_candidates(model):
             h, missing = measure.child_measures(counts, spec)
             hint = 0.0
             if matched is not None:
                 h = max(h, matched.child_h(wrong, spec))
-                hint = _repair_distance(matched, topo, centres, wrong, spec)
-            a = model.port_frame(conn_T, Port(spec.mover, spec.mover_connector))
-            b = model.port_frame(conn_T, Port(spec.target, spec.target_connector))
+                hint = _repair_distance(matched, where, wrong, spec)
+            a = faces[(spec.mover, spec.mover_connector)]
+            b = faces[(spec.target, spec.target_connector)]
             # ties: fewer missing module signatures first, then the nearer faces (and a
             # module out of place taken nearer its goal place)
-            hint += 1e4 * missing + float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+            hint += 1e4 * missing + math.dist(a, b)
             goal = h == 0 and measure.is_goal(apply_transition(topo, spec))
             yield Candidate(action=spec, cost=1.0, heuristic=float(h), hint=hint, goal_hint=goal)
 
@@ -127,8 +135,7 @@ def _expand(
 
 def _repair_distance(
     matched: MatchedMeasure,
-    topology: Topology,
-    centres: np.ndarray,
+    centres: dict[str, tuple[float, ...]],
     wrong: dict[str, int],
     spec: TransitionSpec,
 ) -> float:
@@ -137,11 +144,9 @@ def _repair_distance(
     if spec.mover not in wrong or matched.is_goal_move(spec):
         return 0.0
     parent = matched.want[spec.mover][0]
-    if parent not in topology.module_ids:
+    if parent not in centres:
         return 0.0
-    return float(
-        np.linalg.norm(centres[topology.index_of(spec.target)] - centres[topology.index_of(parent)])
-    )
+    return math.dist(centres[spec.target], centres[parent])
 
 
 #: Inverse-kinematics attempts for a goal move (each from a start perturbed more).
