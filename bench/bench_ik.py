@@ -4,9 +4,10 @@
 
 For the first expansions of each walk problem's search, every transition the search
 prepares (contact, approach and their checks) is prepared twice on the same state:
-with the planner's solver (the damped iteration, ``IkOptions()``) and with
-``scipy.optimize.least_squares`` (``method="trf"``) and the options the planner had
-with it (6 starts, giving up after 3). Printed: per problem, the transitions prepared,
+with the planner's solver (``IkOptions()``: the first start with scipy's method, the
+others with the damped iteration) and with ``scipy.optimize.least_squares``
+(``method="trf"``) on every start, with the options the planner had with it (6 starts,
+giving up after 3). Printed: per problem, the transitions prepared,
 how many each solver found and its time, and the ratio of the times. The search goes
 on with the planner's own result.
 """
@@ -60,10 +61,10 @@ def main() -> None:
     damped = ik._levenberg_marquardt
     multistart = ik._multistart
     solvers: dict[str, tuple[Any, dict[str, int]]] = {
-        "damped": (damped, {}),
+        "planner": (damped, {}),
         "scipy trf": (_trf, {"starts": 6, "give_up_after": 3, "spread_starts": 5}),
     }
-    current = ["damped"]
+    current = ["planner"]
 
     def chosen_multistart(*a: Any) -> Any:
         solver, options = solvers[current[0]]
@@ -77,7 +78,7 @@ def main() -> None:
 
     def both(*a: Any, **k: Any) -> Any:
         out = None
-        for name in ("scipy trf", "damped"):
+        for name in ("scipy trf", "planner"):
             current[0] = name
             t0 = time.perf_counter()
             found = prepare(*a, **k)
@@ -92,7 +93,7 @@ def main() -> None:
     with open("/proc/loadavg") as f:
         print(f"load average before: {f.read().split()[:3]}")
     print(
-        f"{'problem':16s} {'prepared':>8s} {'damped':>16s} {'scipy trf':>16s} {'time ratio':>10s}"
+        f"{'problem':16s} {'prepared':>8s} {'planner':>16s} {'scipy trf':>16s} {'time ratio':>10s}"
     )
     warm = ROOT / "examples/paper_transition"
     with contextlib.suppress(PlanningError):  # compiles the kernels
@@ -109,7 +110,7 @@ def main() -> None:
         totals.clear()
         with contextlib.suppress(PlanningError):
             plan(start, goal, PlanOptions(seed=0, time_limit_s=600, max_expansions=args.expansions))
-        d, s = totals["damped"], totals["scipy trf"]
+        d, s = totals["planner"], totals["scipy trf"]
         for key, row in totals.items():
             g = grand.setdefault(key, [0, 0, 0.0])
             for i in range(3):
@@ -118,7 +119,7 @@ def main() -> None:
             f"{name:16s} {int(d[0]):8d} {int(d[1]):5d} in {d[2]:5.1f} s {int(s[1]):5d} in"
             f" {s[2]:5.1f} s {s[2] / max(d[2], 1e-9):9.2f}x"
         )
-    d, s = grand["damped"], grand["scipy trf"]
+    d, s = grand["planner"], grand["scipy trf"]
     print(
         f"{'all':16s} {int(d[0]):8d} {int(d[1]):5d} in {d[2]:5.1f} s {int(s[1]):5d} in"
         f" {s[2]:5.1f} s {s[2] / max(d[2], 1e-9):9.2f}x"

@@ -5,12 +5,12 @@ The caller states the problem as a *batched* residual ``r(Q) -> (B, m)`` for sta
 batch of ``d + 1`` states (a single forward-kinematics call), and a bounded
 Levenberg-Marquardt iteration (:func:`_levenberg_marquardt`: damped Gauss-Newton steps
 projected into the bounds, variables pushed against a bound held there) does the
-rest. It replaced ``scipy.optimize.least_squares`` (trust-region reflective), whose
-per-iteration overhead (an SVD and Python bookkeeping, about 3 ms an iteration for 20
-variables) was most of the planner's inverse-kinematics time: with more starts (14
-against 6) the damped iteration finds as many solutions in under a third of the time
-(measured on the walks' first expansions: 110 of 112 solves, 3.5x faster). Single
-solves differ: a move one method solves, the other may not. Constraints
+rest for the perturbed starts. The first start keeps ``scipy.optimize.least_squares``
+(trust-region reflective): the solution it finds from the current state is the nearest
+one, and plans built on those needed fewer detours than on the damped iteration's
+(measured on the random walks). scipy's method on every start was the planner's
+solver before; its per-iteration overhead (an SVD and Python bookkeeping, about 3 ms
+an iteration for 20 variables) was most of the planner's inverse-kinematics time. Constraints
 enter the residual as penalties on their margins; ``accept`` decides, with the exact
 predicates, whether a solution counts.
 
@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from scipy.optimize import least_squares
 
 from kinematics._types import FloatArray
 from planner.budget import Budget, RunStats
@@ -50,7 +51,7 @@ class IkOptions:
     starts: int = 14
     max_nfev: int = 40
     spread_rad: float = 0.6
-    spread_starts: int = 13
+    spread_starts: int = 5
     fd_step: float = 1e-6
     give_up_after: int = 5
     give_up_score: float = 15.0
@@ -158,7 +159,18 @@ def _multistart(
         else:
             scale = options.spread_rad * min(1.0, s / max(1, options.spread_starts))
             x0 = np.clip(start + rng.normal(0.0, scale, d), lo, hi)
-        x = _levenberg_marquardt(value, jacobian, x0, lo, hi_safe, options.max_nfev)
+        if s == 0:  # the solution nearest the current state: the trust-region method
+            x = least_squares(
+                value,
+                x0,
+                jac=jacobian,
+                bounds=(lo, hi_safe),
+                method="trf",
+                max_nfev=options.max_nfev,
+                x_scale=1.0,
+            ).x
+        else:  # the perturbed starts: the cheaper damped iteration
+            x = _levenberg_marquardt(value, jacobian, x0, lo, hi_safe, options.max_nfev)
         q = np.clip(x, lo, hi)
         if accept(q):
             return IkOutcome(q, q, scored(q))

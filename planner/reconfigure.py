@@ -150,7 +150,7 @@ def _repair_distance(
 
 
 #: Inverse-kinematics attempts for a goal move (each from a start perturbed more).
-GOAL_MOVE_ATTEMPTS = 3
+GOAL_MOVE_ATTEMPTS = 2
 
 #: Alignments tried for one transition whose motion OMPL cannot plan (the first included).
 ALIGNMENTS_PER_TRANSITION = 3
