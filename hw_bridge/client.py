@@ -49,6 +49,7 @@ __all__ = ["DriveEntry", "ModuleClient", "Reading", "raw_to_sensed_rad"]
 DriveEntry = tuple[Direction, int]
 _OFF: DriveEntry = (Direction.OFF, 0)
 _COUNTS_PER_TURN = 4096
+_CLOCK_SLACK_S = 0.002  # uptime_ms is whole milliseconds, sampled inside the round trip
 
 
 def raw_to_sensed_rad(raw: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -105,6 +106,8 @@ class ModuleClient:
         # (round trip, offset) of the recent STATEs: few, since a simulated device's
         # clock may drift against the host's when its machine is busy.
         self._clock: deque[tuple[float, float]] = deque(maxlen=8)
+        self.clock_steps = 0
+        """Times a STATE contradicted the older clock samples (the module's clock stepped)."""
         self._segment_id = 0
         self._last_t1_ms = self._refused_t1_ms = 0
 
@@ -137,7 +140,7 @@ class ModuleClient:
 
     def _interpret(self, state: State) -> Reading:
         sent, received = self.link.stats.last_exchange
-        self._clock.append((received - sent, state.uptime_ms / 1000.0 - (sent + received) / 2))
+        self.add_clock_sample(received - sent, state.uptime_ms / 1000.0 - (sent + received) / 2)
         status = tuple(s.status for s in state.sensors)
         raw = np.array([s.raw if s.ok else 0 for s in state.sensors], dtype=float)
         slg = self.calibration.actual_from_sensed(raw_to_sensed_rad(raw))
@@ -159,6 +162,24 @@ class ModuleClient:
         )
 
     # ------------------------------------------------------- device time
+    def add_clock_sample(self, round_trip_s: float, offset_s: float) -> None:
+        """One (round trip, offset) sample of the module's clock.
+
+        A sample places the offset within half its round trip (plus the whole
+        milliseconds of ``uptime_ms``). An older sample that the new one contradicts
+        is from before the module's clock stepped against the host's (a simulated
+        chip that stood still while its process was starved): it is dropped, so the
+        estimate follows the step at once instead of keeping the older sample with
+        the shortest round trip for the next eight readings.
+        """
+        slack = _CLOCK_SLACK_S + round_trip_s / 2
+        kept = [(r, o) for r, o in self._clock if abs(o - offset_s) <= slack + r / 2]
+        if len(kept) < len(self._clock):
+            self.clock_steps += 1
+            self._clock.clear()
+            self._clock.extend(kept)
+        self._clock.append((round_trip_s, offset_s))
+
     def device_ms(self, host_s: float) -> int:
         """The module's clock (ms since its reset) at host time ``host_s``.
 

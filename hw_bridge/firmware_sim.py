@@ -169,6 +169,11 @@ class FirmwareDevice:
             self._cond.notify_all()
 
     @property
+    def pid(self) -> int:
+        """The harness process (a test or bench may pause it, as a busy machine does)."""
+        return self._process.pid
+
+    @property
     def running(self) -> bool:
         return self._process.poll() is None
 

@@ -208,16 +208,32 @@ static void check_port_opened(uint64_t *t0_wall)
     H.pty.pty.in.read = H.pty.pty.in.write; /* drop what arrived while booting */
 }
 
-static void pace(uint64_t t0_wall)
+/* Catching up unpaced after the harness was starved of CPU is limited to this much
+ * simulated time. Unpaced, the chip runs about 20 times faster than real time, so
+ * catching up a long stall would compress it: every byte the host sent during the
+ * stall waits in the pty and arrives at once where simulated time stopped, and the
+ * chip then lives through the whole stall in a few wall-clock milliseconds without
+ * a byte from a host that never stopped talking (its dead-man would trip on a
+ * silence that did not happen). Beyond this bound the chip's clock resumes where it
+ * stopped, as if the whole world had paused with it; its clock then runs behind
+ * the wall clock, which the host follows from the STATE replies (a real module's
+ * crystal never stops, so this is the simulator's business alone). */
+#define CATCH_UP_MAX_NS 100000000ull
+
+static void pace(uint64_t *t0_wall)
 {
     if (H.speed <= 0)
         return;
     uint64_t sim = harness_now_ns();
-    uint64_t wall = (uint64_t)((double)(wall_ns() - t0_wall) * H.speed);
+    uint64_t wall = (uint64_t)((double)(wall_ns() - *t0_wall) * H.speed);
     if (sim > wall + 200000ull) {
         uint64_t ahead = (uint64_t)((double)(sim - wall) / H.speed);
         struct timespec d = {(time_t)(ahead / 1000000000ull), (long)(ahead % 1000000000ull)};
         nanosleep(&d, NULL);
+    } else if (wall > sim + CATCH_UP_MAX_NS) {
+        uint64_t excess = wall - sim - CATCH_UP_MAX_NS; /* simulated ns not caught up */
+        *t0_wall += (uint64_t)((double)excess / H.speed);
+        H.starved_ns += excess;
     }
 }
 
@@ -304,7 +320,7 @@ int main(int argc, char **argv)
         /* Every 100 us of simulated time: keep pace, look at stdin and the port. */
         if (now_cycles() >= next_check) {
             next_check = now_cycles() + F_CPU_HZ / 10000u;
-            pace(t0);
+            pace(&t0);
             knobs_poll_stdin();
             check_port_opened(&t0);
         }

@@ -49,6 +49,7 @@ typedef struct {
     /* Reply latency: from a received delimiter to the next byte sent (cycles). */
     uint64_t delimiter_cycle, reply_count, reply_sum_cycles, reply_max_cycles;
     int awaiting_reply;
+    uint64_t starved_ns; /* simulated time not caught up after the harness was starved */
     double speed;
     long boot_delay_ms;
     int inotify_fd;

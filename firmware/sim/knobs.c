@@ -42,9 +42,11 @@ static void emit_state(void)
     module_model_slg(&H.model, actual);
     fprintf(H.events,
             "{\"event\":\"state\",\"t_ns\":%llu,\"on\":%u,\"reverse\":%u,\"rx_bytes\":%llu,"
-            "\"twi_transactions\":%u,\"hung\":%s,\"ticks\":%llu,\"drive_deg\":[",
+            "\"twi_transactions\":%u,\"hung\":%s,\"ticks\":%llu,\"starved_ns\":%llu,"
+            "\"drive_deg\":[",
             (unsigned long long)harness_now_ns(), H.motors_on, H.motors_reverse,
-            (unsigned long long)H.rx_bytes, H.bus.transactions, g_hang.active ? "true" : "false", (unsigned long long)H.ticks);
+            (unsigned long long)H.rx_bytes, H.bus.transactions, g_hang.active ? "true" : "false", (unsigned long long)H.ticks,
+            (unsigned long long)H.starved_ns);
     for (int i = 0; i < MODEL_SLGS; i++)
         fprintf(H.events, "%s%.6f", i ? "," : "", H.model.s[i] * 180.0 / M_PI);
     fprintf(H.events, "],\"slg_deg\":[");

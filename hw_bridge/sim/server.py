@@ -23,9 +23,12 @@ from typing import TypeVar
 from ..codes import ResetCause
 from .engine import TICK_S, SimEngine
 
-__all__ = ["SimModule", "SimServer"]
+__all__ = ["STARVED_S", "SimModule", "SimServer"]
 
 _T = TypeVar("_T")
+
+STARVED_S = 0.1
+"""A longer gap between two polls is time the simulated modules did not run (s)."""
 
 
 @dataclass
@@ -66,9 +69,12 @@ class SimServer:
         self._t0 = time.monotonic()
         self.errors: list[str] = []
         self.max_gap_s = 0.0  # longest time between two polls of the devices
+        self.starved_s = 0.0
+        """Wall-clock time the modules' clocks did not run: gaps longer than STARVED_S."""
 
     def now(self) -> float:
-        """The device clock (s) shared by every hosted engine."""
+        """The device clock (s) shared by every hosted engine: the wall clock, less the
+        time this server's thread was starved (``starved_s``)."""
         return time.monotonic() - self._t0
 
     # ------------------------------------------------------------ hosting
@@ -160,11 +166,21 @@ class SimServer:
                 time.sleep(TICK_S)
             with self._lock:
                 now = self.now()
-                # Bytes found after this thread was descheduled count as received just
-                # after the previous poll, as a real UART interrupt would have taken
-                # them: a busy host machine must not trip the simulated dead-man.
+                gap = now - last_poll
+                self.max_gap_s = max(self.max_gap_s, gap)
+                if gap > STARVED_S:
+                    # This thread was starved (a busy machine, a paused process): the
+                    # simulated modules did not run meanwhile, and their clocks resume
+                    # where they stopped, like a starved simavr harness's. Catching up
+                    # would have them live through the gap at once, with every byte the
+                    # host sent meanwhile stamped at its start: a silence that did not
+                    # happen, long enough to trip their dead-men.
+                    self._t0 += gap - TICK_S
+                    self.starved_s += gap - TICK_S
+                    now = self.now()
+                # Bytes found after a shorter gap count as received just after the
+                # previous poll, as a real UART interrupt would have taken them.
                 arrival = min(now, last_poll + TICK_S)
-                self.max_gap_s = max(self.max_gap_s, now - last_poll)
                 last_poll = now
                 for key in ready:
                     module = readers.get(key)
