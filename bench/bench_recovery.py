@@ -184,6 +184,12 @@ def one_run(fault: str, rng: random.Random) -> dict[str, Any]:
         return out
     finally:
         _close(clients)
+        # How starved the simulated modules' thread was (its clocks stood still for
+        # gaps longer than 0.1 s), and whether a dead-man tripped at all.
+        out["device_gap_s"] = round(server.max_gap_s, 3)
+        out["device_starved_s"] = round(server.starved_s, 3)
+        out["deadman_trips"] = sum(len(m.engine.deadman_trips) for m in server.modules.values())
+        out["load"] = round(os.getloadavg()[0], 1)
         server.stop()
 
 
