@@ -124,9 +124,11 @@ def _watch_clocks(
     ``state`` knob: ``device_unanswered_s``, the longest wait for the answer (it looks
     at its input every 0.1 ms of simulated time: the chip answered nothing meanwhile);
     ``device_lag_s``, the most the simulated clock fell behind the wall clock (beyond
-    the boot delay of each reset; it then runs unpaced until it has caught up)."""
+    the boot delay of each reset; it catches up unpaced at most 0.1 s of it);
+    ``device_starved_s``, the simulated time a harness did not catch up (its clock
+    stood still for it), the most of any harness."""
     first: dict[str, tuple[float, float, int]] = {}
-    unanswered = lag = 0.0
+    unanswered = lag = starved = 0.0
     while not stop.wait(0.2):
         for device in devices:
             asked = time.monotonic()
@@ -136,6 +138,7 @@ def _watch_clocks(
                 continue
             now = time.monotonic()
             unanswered = max(unanswered, now - asked)
+            starved = max(starved, event.get("starved_ns", 0) / 1e9)
             resets = sum(e.get("event") == "reset" for e in list(device.events))
             wall0, sim0, resets0 = first.setdefault(
                 device.module_id, (now, event["t_ns"] / 1e9, resets)
@@ -144,6 +147,7 @@ def _watch_clocks(
             lag = max(lag, behind - _BOOT_DELAY_S * (resets - resets0))
     stats["device_unanswered_s"] = round(unanswered, 3)
     stats["device_lag_s"] = round(lag, 3)
+    stats["device_starved_s"] = round(starved, 3)
 
 
 @contextmanager
