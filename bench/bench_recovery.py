@@ -158,6 +158,7 @@ def one_run(fault: str, rng: random.Random) -> dict[str, Any]:
         worker.join(timeout=120)
         first = result[0]
         out["status"] = first.status.value
+        out["error"] = first.error
         out["phase"] = next(
             (e.event for e in reversed(first.journal[:-1]) if e.event != "estop"), None
         )

@@ -49,6 +49,7 @@ __all__ = ["DriveEntry", "ModuleClient", "Reading", "raw_to_sensed_rad"]
 DriveEntry = tuple[Direction, int]
 _OFF: DriveEntry = (Direction.OFF, 0)
 _COUNTS_PER_TURN = 4096
+_MIN_WINDOW_MS = 5  # a shorter segment is not sent
 _CLOCK_SLACK_S = 0.002  # uptime_ms is whole milliseconds, sampled inside the round trip
 
 
@@ -200,22 +201,33 @@ class ModuleClient:
         return round((self.link.clock.now() + offset) * 1000.0)
 
     # ------------------------------------------------------ streaming
-    def segment(self, t0_s: float, t1_s: float, mask: int, target_rad: npt.ArrayLike) -> Segment:
-        """The SEGMENT for host times ``t0_s``..``t1_s`` towards calibrated angles."""
-        self._segment_id = (self._segment_id + 1) & 0xFFFF
-        raw = sensed_rad_to_raw(self.calibration.sensed_from_actual(target_rad))
+    def segment(
+        self, t0_s: float, t1_s: float, mask: int, target_rad: npt.ArrayLike
+    ) -> Segment | None:
+        """The SEGMENT for host times ``t0_s``..``t1_s`` towards calibrated angles.
+
+        None when, on the module's clock, what is queued already reaches within
+        5 ms of the window's end, or of the horizon as the latest STATE places it: the
+        module's clock stood still (a starved simulator) and the queue holds the
+        motion up to there; the schedule goes on from its present, as after a host
+        stall, instead of filling the queue with windows of a millisecond.
+        """
         # The clock estimate may move by a millisecond between two segments: they
         # must still join without overlapping.
         t0_ms = max(self.device_ms(t0_s), self._last_t1_ms)
         # Never past the horizon as the latest STATE places the module's clock.
         latest = self._latest_device_ms() + HORIZON_MS - 200
-        t1_ms = max(min(self.device_ms(t1_s), latest), t0_ms + 1)
+        t1_ms = min(self.device_ms(t1_s), latest)
+        if t1_ms - t0_ms < _MIN_WINDOW_MS:
+            return None
+        self._segment_id = (self._segment_id + 1) & 0xFFFF
+        raw = sensed_rad_to_raw(self.calibration.sensed_from_actual(target_rad))
         self._refused_t1_ms, self._last_t1_ms = self._last_t1_ms, t1_ms
         return Segment(self._segment_id, t0_ms, t1_ms, mask, raw)
 
     def segment_again(
         self, t0_s: float, t1_s: float, mask: int, target_rad: npt.ArrayLike
-    ) -> Segment:
+    ) -> Segment | None:
         """The last segment, which the module refused as out of its time window (its
         clock was behind the estimate), placed again by a STATE read now."""
         self._last_t1_ms = self._refused_t1_ms

@@ -23,6 +23,9 @@ from .transport import Clock
 
 __all__ = ["ConnectorTimes", "run_connector_sequence"]
 
+_BACKSTOP = 3.0
+"""The host gives up after this many times a sequence's limit on its own clock."""
+
 
 @dataclass(frozen=True, kw_only=True)
 class ConnectorTimes:
@@ -78,7 +81,12 @@ def run_connector_sequence(
     try:
         for (mid, _), c in index.items():
             clients[mid].connector(c, command, times.command_ms(action))
-        deadline = clock.now() + times.total_s(action) + times.slack_s
+        limit_s = times.total_s(action) + times.slack_s
+        # The phases are timed on each module's clock, and so is the limit: a module
+        # whose clock stood still (a starved simulator) is not late for it. The host's
+        # clock bounds the wait too, at three times the limit.
+        backstop = clock.now() + _BACKSTOP * limit_s
+        began_ms: dict[str, int] = {}
         while True:
             reason = should_stop()
             if reason is not None:
@@ -95,11 +103,19 @@ def run_connector_sequence(
                 raise DeviceFault(f"connector {action} aborted on {_names(aborted)}")
             if all(p == done for p in phases.values()):
                 return
-            if clock.now() > deadline:
-                late = [k for k, p in phases.items() if p != done]
+            for mid, _ in index:
+                began_ms.setdefault(mid, readings[mid].uptime_ms)
+            late = [
+                k
+                for k, p in phases.items()
+                if p != done and readings[k[0]].uptime_ms - began_ms[k[0]] > 1000 * limit_s
+            ]
+            if late or clock.now() > backstop:
+                late = late or [k for k, p in phases.items() if p != done]
                 raise ExecutionError(
                     f"connector {action} on {_names(late)} did not finish within "
-                    f"{times.total_s(action) + times.slack_s:.1f} s"
+                    f"{limit_s:.1f} s of the module's clock"
+                    + ("" if clock.now() <= backstop else f" ({_BACKSTOP * limit_s:.1f} s here)")
                 )
             clock.sleep(times.poll_s)
     except BaseException:

@@ -107,6 +107,9 @@ class ModuleStream:
     waypoint: int = 0
     late: int = 0
     """Segments the module refused as LATE (their window passed on the way)."""
+    covered: int = 0
+    """Segments not sent: the module's queue already reached past their window's end
+    on its clock (it stood still while the host's schedule went on)."""
     _segments: list[_Timed] = field(default_factory=list)
     _next: int = 0
     _sent_until_s: float = 0.0
@@ -225,6 +228,9 @@ def _slg(index: int) -> str:
 def _send_again(stream: ModuleStream, item: tuple[float, float, FloatArray]) -> Nack | None:
     client = stream.client
     segment = client.segment_again(item[0], item[1], stream.mask, item[2])
+    if segment is None:
+        stream.covered += 1
+        return None
     return client.finish_segment(client.begin_segment(segment))
 
 
@@ -243,6 +249,9 @@ def _send_due(
             if k < len(items) and items[k][1] > soon:
                 client = streams[mid].client
                 segment = client.segment(*items[k][:2], streams[mid].mask, items[k][2])
+                if segment is None:  # the module's queue already reaches past it
+                    streams[mid].covered += 1
+                    continue
                 pending.append((mid, client.begin_segment(segment)))
         errors: list[BridgeError] = []
         for mid, seq in pending:
