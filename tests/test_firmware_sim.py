@@ -8,6 +8,7 @@ from the harness's events (nanoseconds), so they do not depend on the host's loa
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from pathlib import Path
@@ -264,16 +265,34 @@ def test_connector_lock_runs_its_phases_and_locks_the_hook(
     # 2.0 s of forward running in all: the hook's full travel (the one table's)
     assert MechanicsParams().hook_lock_s == 2.0
     lock = ConnectorCommand(2, ConnectorAction.LOCK, t1_ms=1000, t2_ms=700, t3_ms=300)
+    order = [ConnectorPhase.THRUST, ConnectorPhase.ROTATE, ConnectorPhase.HOLD]
+    ends_ms = [1000, 1700, 2000]  # each phase's end from the command, on the chip's clock
+    before = link.request(ReadState())
     link.request(lock)
-    phases = []
-    for _ in range(26):
-        time.sleep(0.09)
+    samples: list[tuple[int, ConnectorPhase]] = []
+    deadline = time.monotonic() + 15.0
+    while time.monotonic() < deadline and (not samples or samples[-1][1] != ConnectorPhase.LOCKED):
+        time.sleep(0.03)
         state = link.request(ReadState())
-        assert isinstance(state, State)
-        phases.append(state.phases[2])
-    seen = [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
-    assert seen == [ConnectorPhase.THRUST, ConnectorPhase.ROTATE, ConnectorPhase.HOLD,
-                    ConnectorPhase.LOCKED]  # fmt: skip
+        assert isinstance(state, State) and isinstance(before, State)
+        samples.append((state.uptime_ms, state.phases[2]))
+    # The command arrived between the two readings around it: each sample's phase is
+    # the one its time on the chip's clock allows (+-2 ms), whatever the host's load.
+    early, late = before.uptime_ms, samples[0][0]
+    for uptime, phase in samples:
+        allowed = {
+            p
+            for p, start, end in zip(order, [0, *ends_ms], ends_ms, strict=False)
+            if uptime - late - 2 < end and uptime - early + 2 >= start
+        }
+        if uptime - early + 2 >= ends_ms[-1]:
+            allowed.add(ConnectorPhase.LOCKED)
+        assert phase in allowed, (uptime - early, uptime - late, phase)
+    seen = [p for i, (_, p) in enumerate(samples) if i == 0 or p != samples[i - 1][1]]
+    assert seen[0] == ConnectorPhase.THRUST and seen[-1] == ConnectorPhase.LOCKED
+    gaps = [b[0] - a[0] for a, b in itertools.pairwise(samples)]
+    if max(gaps) < 300:  # polled often enough on the chip's clock to see every phase
+        assert seen == [*order, ConnectorPhase.LOCKED]
     assert device.state()["hooks"][2] == pytest.approx(1.0)
     on, off = [e for e in device.relay_events() if e["on"] & (1 << 8) or e["on"] == 0][:2]
     assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 2000) < 3
