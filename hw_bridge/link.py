@@ -317,8 +317,14 @@ class Link:
             while not stop.wait(period_s):
                 try:
                     self.keepalive()
+                except DeviceRebooted:
+                    return  # every command fails until the owner opens a new session
                 except (BridgeError, OSError):
-                    return  # the owner sees the failure on its next command
+                    # The owner sees the failure on its next command. The keep-alive
+                    # goes on: a module that did not answer for a while (a starved
+                    # simulator, a cable being replugged) is fed again as soon as it
+                    # answers, instead of tripping its dead-man on a host gone quiet.
+                    stop.wait(self.settings.keepalive_s)
 
         self._keepalive_stop = stop
         self._keepalive = threading.Thread(target=loop, name=f"keepalive-{self.name}", daemon=True)

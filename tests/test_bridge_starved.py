@@ -72,3 +72,17 @@ def test_the_clock_estimate_follows_a_step_of_the_module_clock() -> None:
     client.add_clock_sample(0.002, 10.0)
     assert client.clock_steps == 2
     assert client.device_ms(1.0) == 11_000
+
+
+def test_the_keepalive_outlives_a_ping_that_got_no_reply() -> None:
+    quick = LinkSettings(ack_timeout_s=0.05, retries=9, boot_timeout_s=1.0)  # gives up in 0.5 s
+    with (
+        sim_server([SimModuleSpec("m1")]) as server,
+        clients_for(server, ["m1"], settings=quick) as clients,
+    ):
+        with server.locked():  # no reply for 1 s: the keep-alive's PING fails
+            time.sleep(1.0)
+        time.sleep(2.0)  # idle, longer than the horizon: the keep-alive alone feeds it
+        with server.locked():
+            assert server.modules["m1"].engine.deadman_trips == []
+        assert clients["m1"].read().faults == Fault.NONE
