@@ -119,6 +119,8 @@ def collision_free_frames(
     that tests many states of one topology)."""
     batch_shape = module_frames.shape[:-3]
     n = module_frames.shape[-3]
+    if n == 0:  # no module: nothing can collide
+        return np.ones(batch_shape, dtype=bool)
     centres = np.ascontiguousarray(module_frames[..., :3, 3].reshape(-1, n, 3))
     axes = np.ascontiguousarray(connector_frames[..., :3, 2].reshape(-1, n, 4, 3))
     free = collision_free_kernel(centres, axes, mated.astype(np.int64), docked, _parameters(body))

@@ -46,6 +46,10 @@ class IkOptions:
         fd_step: forward-difference step of the Jacobian, in rad.
         give_up_after: starts after which a hopeless problem is abandoned ...
         give_up_score: ... when the best ``score`` so far is still above this.
+        trust_region_only: every start on scipy's trust-region method, none on the
+            damped iteration (for callers that report the best state found: a target
+            out of reach is reported by its nearest state, which scipy's method
+            approaches more closely from far starts).
     """
 
     starts: int = 14
@@ -54,6 +58,7 @@ class IkOptions:
     spread_starts: int = 5
     fd_step: float = 1e-6
     give_up_after: int = 5
+    trust_region_only: bool = False
     give_up_score: float = 15.0
 
 
@@ -159,7 +164,7 @@ def _multistart(
         else:
             scale = options.spread_rad * min(1.0, s / max(1, options.spread_starts))
             x0 = np.clip(start + rng.normal(0.0, scale, d), lo, hi)
-        if s == 0:  # the solution nearest the current state: the trust-region method
+        if s == 0 or options.trust_region_only:  # the trust-region method
             x = least_squares(
                 value,
                 x0,

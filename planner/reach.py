@@ -62,7 +62,14 @@ __all__ = [
 
 #: Inverse-kinematics effort of one target: more and wider starts than a transition's
 #: face alignment (a target may lie far from the start), no giving up early.
-REACH_IK = IkOptions(starts=12, max_nfev=60, spread_rad=1.2, spread_starts=11, give_up_after=12)
+REACH_IK = IkOptions(
+    starts=12,
+    max_nfev=60,
+    spread_rad=1.2,
+    spread_starts=11,
+    give_up_after=12,
+    trust_region_only=True,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
