@@ -89,14 +89,16 @@ def create_app(
     app.state.service = None
     app.state.startup_error = None
     install_problem_handlers(app)
+    # Routers are tried in this order, each route a few microseconds: /health and
+    # /robot, polled the most, come first.
     for module in (
+        system,
         configurations,
         realize,
         plans,
         motions,
         executions,
         recordings,
-        system,
         operator,
     ):
         app.include_router(module.router)

@@ -20,7 +20,7 @@ from api.service.executions import ExecutionManager
 from api.service.group_commit import PlanWriter
 from api.service.jobs import PlanningJobs
 from api.service.problems import ApiProblem, item
-from api.service.robot import RobotBackend
+from api.service.robot import ModuleReading, RobotBackend
 from api.service.settings import ServiceSettings
 from api.service.store import Store
 
@@ -40,6 +40,10 @@ V = TypeVar("V")
 #: A configuration document longer than this (as JSON) is checked every time: the
 #: cache of checks holds at most 256 documents of at most this size.
 MAX_CACHED_DOCUMENT_CHARS = 32_768
+#: Replay reports and previews kept encoded in memory (each at most
+#: :data:`MAX_KEPT_ARTIFACT_BYTES`; a larger one is read from the store every time).
+ARTIFACTS_KEPT = 32
+MAX_KEPT_ARTIFACT_BYTES = 1024 * 1024
 
 
 class Lru(Generic[V]):
@@ -81,6 +85,11 @@ class Service:
     finished_executions: Lru[bytes] = field(default_factory=Lru)
     checks: Lru[ConfigurationCheck] = field(default_factory=lambda: Lru(256))
     robot_body: tuple[tuple[float, int], bytes] | None = None  # GET /robot's, and its key
+    robot_reading: asyncio.Future[tuple[float, dict[str, ModuleReading]]] | None = None
+    """The reading of the devices in flight for GET /robot (one at a time)."""
+    health_body: tuple[tuple[int, int], bytes] | None = None  # GET /health's, and its key
+    artifacts: Lru[bytes] = field(default_factory=lambda: Lru(ARTIFACTS_KEPT))
+    """Replay reports and previews of succeeded plans (they never change), encoded."""
 
     async def check(self, document: Any) -> ConfigurationCheck:
         """:func:`api.service.core.check_configuration`, off the event loop, once per

@@ -69,6 +69,7 @@ class ExecutionManager:
         #: topology and angles in the store, executions started and ended).
         self.version = 0
         self._latest: tuple[float, dict[str, ModuleReading]] | None = None
+        self._reading_epoch = 0  # a reading begun before a fault clearing is not kept
         self._plan_states: tuple[str, Any, list[dict[str, list[float]]]] | None = None
 
     # ------------------------------------------------------------- recovery
@@ -116,10 +117,11 @@ class ExecutionManager:
         self._store.set_robot_value(name, value)
         self.version += 1
 
-    def state_key(self) -> tuple[float, int] | None:
-        """What GET /robot's answer depends on: the latest reading and :attr:`version`."""
-        latest = self._latest
-        return None if latest is None else (latest[0], self.version)
+    def latest_reading(self) -> tuple[float, dict[str, ModuleReading]] | None:
+        """The latest reading of every module and when it was made (``time.monotonic``);
+        ``None`` before the first and after a fault clearing. One value: the time and
+        the readings always belong together."""
+        return self._latest
 
     def fresh_readings(self) -> dict[str, ModuleReading] | None:
         """The latest reading when it is at most :data:`READING_MAX_AGE_S` old."""
@@ -129,7 +131,11 @@ class ExecutionManager:
         return latest[1]
 
     def _measure(self) -> dict[str, ModuleReading]:
-        readings = self._robot.read()
+        while True:  # faults cleared during a reading: it may show them, read again
+            epoch = self._reading_epoch
+            readings = self._robot.read()
+            if epoch == self._reading_epoch:
+                break
         self._latest = (time.monotonic(), readings)
         stored: dict[str, Any] = self._store.robot_value(ROBOT_SLG) or {}
         known = dict(stored)
@@ -410,6 +416,7 @@ class ExecutionManager:
         entry = {"t": round(time.time(), 3), "modules": result}
         log = list(self._store.robot_value(ROBOT_FAULT_CLEARINGS) or [])
         self._set_robot_value(ROBOT_FAULT_CLEARINGS, [*log, entry][-FAULT_CLEARINGS_KEPT:])
+        self._reading_epoch += 1
         self._latest = None  # the next GET /robot reads the devices again
         return entry
 

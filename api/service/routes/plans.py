@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import asyncio
 import json
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, Query, Response, status
 from fastapi.responses import HTMLResponse, JSONResponse, StreamingResponse
 
 from api.service import core
-from api.service.context import EMPTY_BODY, NoBody, Service, ServiceDep
+from api.service.context import EMPTY_BODY, MAX_KEPT_ARTIFACT_BYTES, NoBody, Service, ServiceDep
 from api.service.events import final_status, sse_stream
 from api.service.problems import ApiProblem, ProblemItem, item, not_found, problem_item, summary
 from api.service.schemas import CancelPublic, PlanPublic, PlanRequest, joint_states
@@ -204,10 +204,23 @@ def _succeeded(service: Service, plan_id: str) -> tuple[dict[str, Any], dict[str
 @router.get("/plans/{plan_id}/replay", responses=CONFLICT)
 async def plan_replay(plan_id: str, service: ServiceDep) -> Response:
     """The simulator's replay report of a succeeded plan (``ok``, ``steps``)."""
-    cached = service.store.artifact(plan_id, "replay")
-    if cached is None:
-        cached = await asyncio.to_thread(_replay_text, service, plan_id)
-    return Response(cached, media_type="application/json")
+    return Response(await _artifact(service, plan_id, "replay"), media_type="application/json")
+
+
+async def _artifact(service: Service, plan_id: str, name: Literal["replay", "preview"]) -> bytes:
+    """A succeeded plan's replay report or preview, encoded: made on the first request
+    (off the event loop) and stored, then kept in memory (it never changes)."""
+    key = f"{name} {plan_id}"
+    encoded = service.artifacts.get(key)
+    if encoded is None:
+        text = service.store.artifact(plan_id, name)
+        if text is None:
+            make = _replay_text if name == "replay" else _preview_text
+            text = await asyncio.to_thread(make, service, plan_id)
+        encoded = text.encode()
+        if len(encoded) <= MAX_KEPT_ARTIFACT_BYTES:
+            service.artifacts.put(key, encoded)
+    return encoded
 
 
 def _replay_text(service: Service, plan_id: str) -> str:
@@ -229,7 +242,4 @@ def _preview_text(service: Service, plan_id: str) -> str:
 )
 async def plan_preview(plan_id: str, service: ServiceDep) -> HTMLResponse:
     """A standalone HTML animation of a succeeded plan (works offline)."""
-    cached = service.store.artifact(plan_id, "preview")
-    if cached is None:
-        cached = await asyncio.to_thread(_preview_text, service, plan_id)
-    return HTMLResponse(cached)
+    return HTMLResponse(await _artifact(service, plan_id, "preview"))
