@@ -189,6 +189,27 @@ def test_cancel_of_a_queued_plan_is_immediate(client: TestClient) -> None:
     assert wait_final(client, blocker)["status"] == "cancelled"
 
 
+def test_health_counts_follow_the_queue(client: TestClient) -> None:
+    def planning() -> dict[str, int]:
+        counts: dict[str, int] = client.get("/health").json()["planning"]
+        return counts
+
+    blocker = client.post("/plans", json=plan_request(max_expansions=100_000)).headers["location"]
+    wait_status(client, blocker, "running")  # the one worker is busy: the queue stands still
+    before = planning()
+    assert before["running"] == 1
+    queued = client.post("/plans", json=plan_request()).headers["location"]
+    assert planning() == {**before, "queued": before["queued"] + 1}
+    client.post(queued + "/cancel", headers=JSON)
+    assert planning() == before
+    client.post(blocker + "/cancel", headers=JSON)
+    assert wait_final(client, blocker)["status"] == "cancelled"
+    deadline = time.monotonic() + 20
+    while planning()["running"] != 0:  # the slot may be given back just after the status
+        assert time.monotonic() < deadline, "the cancelled plan still counted as running"
+        time.sleep(0.05)
+
+
 def test_cancel_of_a_finished_plan_is_409(client: TestClient) -> None:
     location = client.post("/plans", json=plan_request()).headers["location"]
     wait_final(client, location)

@@ -7,6 +7,7 @@ and starts the planning workers; shutdown stops them in the reverse order.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import logging
@@ -112,13 +113,20 @@ def create_app(
 
 def _serve_openapi_as_bytes(app: FastAPI) -> None:
     """``/openapi.json`` answered from its JSON text, encoded once (FastAPI's own route
-    encodes the whole document on every request)."""
-    encoded: list[bytes] = []
+    encodes the whole document on every request). The document is made on the first
+    request, off the event loop: it takes a few hundred milliseconds, which would hold
+    every other request in flight."""
+    encoded: list[asyncio.Future[bytes]] = []
+
+    def make() -> bytes:
+        return json.dumps(app.openapi(), separators=(",", ":")).encode()
 
     async def openapi_json(request: Request) -> Response:
-        if not encoded:
-            encoded.append(json.dumps(app.openapi(), separators=(",", ":")).encode())
-        return Response(encoded[0], media_type="application/json")
+        if encoded and encoded[0].done() and encoded[0].exception() is not None:
+            encoded.clear()  # a failure is answered once, the next request tries again
+        if not encoded:  # one making for every request that comes meanwhile
+            encoded.append(asyncio.ensure_future(asyncio.to_thread(make)))
+        return Response(await asyncio.shield(encoded[0]), media_type="application/json")
 
     path = app.openapi_url or "/openapi.json"
     app.router.routes[:] = [
