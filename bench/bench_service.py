@@ -147,6 +147,7 @@ async def prepare(port: int) -> dict[str, str]:
         plan = await conn.json("GET", f"/plans/{plan['id']}")
     assert plan["status"] == "succeeded", plan["error"]
     execution = await conn.json("POST", "/executions", {"plan_id": plan["id"]})
+    assert "id" in execution, execution  # a problem: the robot refused (say why)
     while execution["status"] in ("queued", "running"):
         await asyncio.sleep(0.2)
         execution = await conn.json("GET", f"/executions/{execution['id']}")
