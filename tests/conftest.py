@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import os
+import signal
 
 import pytest
 from hypothesis import HealthCheck, settings
 
 pytest_plugins = ["tests.firmware_fixtures"]
+
+# A run started in the background by a non-interactive shell (`scripts/test &`, a CI
+# runner's job) has SIGINT ignored, and every process it starts inherits that: the tests
+# that stop a `modur` process as an operator's Ctrl-C would then see it ignored. A
+# handled SIGINT here is reset to the default in the processes started from here.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 settings.register_profile(
     "default", deadline=None, max_examples=60, suppress_health_check=[HealthCheck.too_slow]
