@@ -319,7 +319,12 @@ def test_watchdog_resets_a_hung_loop(device: FirmwareDevice, link: Link) -> None
             link.request(Ping())
     reset = device.wait_for(lambda e: e.get("event") == "reset" and e["cause"] == 8, timeout_s=1)
     assert reset is not None and (reset["t_ns"] - start_ns) / 1e6 < 100  # WDTO_60MS
-    assert device.relay_events()[-1]["on"] == 0  # pins released by the reset
+    # pins released by the reset: the last relay event is "all off" (awaited: the
+    # harness's events reach the test through a reader that may be behind under load)
+    deadline = time.monotonic() + 2.0
+    while device.relay_events()[-1]["on"] != 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert device.relay_events()[-1]["on"] == 0, device.relay_events()[-3:]
     hello = link.open()
     assert isinstance(hello, Info | Hello)
 
