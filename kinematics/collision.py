@@ -110,7 +110,7 @@ def collision_free(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> Boo
 def collision_free_frames(
     module_frames: Frames,
     connector_frames: Frames,
-    mated: npt.NDArray[np.intp],
+    mated: npt.NDArray[np.int64],
     docked: BoolArray,
     body: BodyModel = DEFAULT_BODY,
 ) -> BoolArray:
@@ -123,7 +123,7 @@ def collision_free_frames(
         return np.ones(batch_shape, dtype=bool)
     centres = np.ascontiguousarray(module_frames[..., :3, 3].reshape(-1, n, 3))
     axes = np.ascontiguousarray(connector_frames[..., :3, 2].reshape(-1, n, 4, 3))
-    free = collision_free_kernel(centres, axes, mated.astype(np.int64), docked, _parameters(body))
+    free = collision_free_kernel(centres, axes, mated, docked, _parameters(body))
     out: BoolArray = free.reshape(batch_shape)
     return out
 
@@ -180,7 +180,7 @@ def find_collisions(pose: AssemblyPose, *, body: BodyModel = DEFAULT_BODY) -> li
 def mated_codes(topo: Topology) -> tuple[np.ndarray, np.ndarray]:
     """Per module and connector: the mated module*4+connector (-1 free), and docked."""
     n = len(topo.module_ids)
-    mated = np.full((n, 4), -1, dtype=np.intp)
+    mated = np.full((n, 4), -1, dtype=np.int64)
     docked = np.zeros((n, 4), dtype=bool)
     for conn in topo.connections:
         a, b = conn.a, conn.b

@@ -17,11 +17,9 @@ from collections.abc import Iterable
 from dataclasses import replace
 from typing import Final
 
-import numpy as np
-
 from kinematics._types import BoolArray, Frames
 from kinematics.collision import DEFAULT_BODY, BodyModel, collision_free_frames, mated_codes
-from topology.configuration import Configuration, Topology
+from topology.configuration import Topology
 from topology.errors import StructureError
 from topology.parts import Connection
 
@@ -54,10 +52,8 @@ class Collider:
         for conn in extra:
             if conn not in conns:
                 conns.append(conn)
+        # the topology with the extra faces mated (its constructor refuses impossible ones)
         exempt = Topology(topology.module_ids, topology.docks, tuple(conns))
-        n = len(topology.module_ids)
-        self._configuration = Configuration(exempt, np.full((n, 6), 2.0))
-        self._n = n
         self.body = body
         # which faces are exempt, once for every state tested
         self._mated, self._docked = mated_codes(exempt)

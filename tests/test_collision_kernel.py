@@ -73,8 +73,8 @@ def test_kernel_keeps_the_exemptions_and_the_batch_shape() -> None:
     # mated faces touch and docked connectors sit on the plane: both exempt
     assert find_collisions(fk) == []
     assert bool(collision_free(fk)) and collision_free(fk).shape == ()
-    lowered = fk.poses_rad[None, None] + np.zeros((2, 3, 1, 1))
-    assert collision_free(forward_kinematics(cfg, poses_rad=lowered)).shape == (2, 3)
+    batch = fk.poses_rad[None, None] + np.zeros((2, 3, 1, 1))
+    assert collision_free(forward_kinematics(cfg, poses_rad=batch)).shape == (2, 3)
     # no tolerance for contact: the mated faces still pass, the bands next to them not
     tight = replace(DEFAULT_BODY, tolerance_mm=-30.0)
     assert not bool(collision_free(fk, body=tight))
