@@ -46,7 +46,9 @@ class TransitionSpec:
     ``parent`` is M_P's port the mover leaves, ``mover_input`` the mover's connector
     on it and ``released_quarters`` that connection's deflection (released at the end).
     ``attempt`` says which alignment to look for: 0 the first, k > 0 another one, after
-    no motion reached the one before.
+    no motion reached the one before. ``extra_path_modules`` lets that many more modules
+    of the path between the two faces move than the run's ``max_path_modules`` (a goal
+    move tried again with more of its path moving).
     """
 
     mover: str
@@ -58,6 +60,7 @@ class TransitionSpec:
     mover_input: Connector
     released_quarters: int
     attempt: int = 0
+    extra_path_modules: int = 0
 
     @property
     def connection(self) -> Connection:

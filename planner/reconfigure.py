@@ -152,6 +152,20 @@ def _repair_distance(
 #: Inverse-kinematics attempts for a goal move (each from a start perturbed more).
 GOAL_MOVE_ATTEMPTS = 2
 
+#: Modules more of the path that may move when a goal move is tried again. The alignment
+#: of a goal move often needs a module beyond the default four (measured on the random
+#: walks: with six, a first attempt's failure is often a success), while the many detours
+#: keep the smaller, cheaper problem.
+WIDER_PATH_MODULES = 2
+
+
+def _goal_move_retries(spec: TransitionSpec) -> list[TransitionSpec]:
+    """The further tries of a goal move whose first alignment failed: more of its path
+    moving, then the default path from perturbed starts."""
+    wider = [replace(spec, extra_path_modules=WIDER_PATH_MODULES)] if WIDER_PATH_MODULES else []
+    return [*wider, *(replace(spec, attempt=a) for a in range(1, GOAL_MOVE_ATTEMPTS))]
+
+
 #: Alignments tried for one transition whose motion OMPL cannot plan (the first included).
 ALIGNMENTS_PER_TRANSITION = 3
 
@@ -245,7 +259,11 @@ def plan(
 
     def prepare(state: PlanState, spec: TransitionSpec) -> PreparedTransition | None:
         return prepare_transition(
-            ctx, state, spec, max_path_modules=options.max_path_modules, attempt=spec.attempt
+            ctx,
+            state,
+            spec,
+            max_path_modules=options.max_path_modules + spec.extra_path_modules,
+            attempt=spec.attempt,
         )
 
     def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
@@ -254,10 +272,10 @@ def plan(
             # a goal move is worth more inverse kinematics from other starts (it is a
             # local solve: the first start, the current state, can sit in a bad basin)
             # before the search turns to detours, of which there are many
-            for again in range(1, GOAL_MOVE_ATTEMPTS):
+            for again in _goal_move_retries(spec):
                 if prepared is not None:
                     break
-                prepared = prepare(node.state, replace(spec, attempt=again))
+                prepared = prepare(node.state, again)
         return None if prepared is None else _Node(prepared.after, prepared)
 
     def confirm(parent: _Node, node: _Node) -> _Node | None:
