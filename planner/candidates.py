@@ -30,9 +30,12 @@ from topology.parts import Connection, Connector, Port
 __all__ = [
     "GoalMeasure",
     "Match",
+    "Move",
     "TopologyCounts",
     "TransitionSpec",
     "apply_transition",
+    "move_of",
+    "offered",
     "transition_candidates",
 ]
 
@@ -101,22 +104,33 @@ def _held_by_loop(model: AssemblyModel, inside: set[int]) -> bool:
     return False
 
 
+def _mover_parts(model: AssemblyModel, i: int) -> tuple[set[int], Port, Connector, int] | None:
+    """For module ``i`` as a mover: its subtree, M_P's port, its input connector and
+    that connection's deflection; None when it cannot move (on a dock, held by a loop)."""
+    topo = model.topology
+    if model.parent[i] < 0:
+        return None
+    subtree = set(subtree_of(model, i))
+    if _held_by_loop(model, subtree):
+        return None
+    parent_port = topo.tree.parent_port[i]
+    assert parent_port is not None
+    mover_input = topo.tree.input_connector[i]
+    assert mover_input is not None
+    released = topo.connections[topo.tree.parent_connection[i]].deflection_quarters
+    return subtree, parent_port, mover_input, released
+
+
 def transition_candidates(model: AssemblyModel) -> list[TransitionSpec]:
     """Every transition the topology allows, in a deterministic order."""
     topo = model.topology
     ids = topo.module_ids
     out: list[TransitionSpec] = []
     for i in range(model.n_modules):
-        if model.parent[i] < 0:
+        parts = _mover_parts(model, i)
+        if parts is None:
             continue
-        subtree = set(subtree_of(model, i))
-        if _held_by_loop(model, subtree):
-            continue
-        parent_port = topo.tree.parent_port[i]
-        assert parent_port is not None
-        mover_input = topo.tree.input_connector[i]
-        assert mover_input is not None
-        released = topo.connections[topo.tree.parent_connection[i]].deflection_quarters
+        subtree, parent_port, mover_input, released = parts
         for c in _free(topo, ids[i]):
             for j in range(model.n_modules):
                 if j in subtree or j == model.parent[i]:
@@ -136,6 +150,50 @@ def transition_candidates(model: AssemblyModel) -> list[TransitionSpec]:
                             )
                         )
     return out
+
+
+#: A transition as the topology sees it, wherever its mover hangs: (mover, its connector,
+#: target, the target's connector, deflection quarters).
+Move = tuple[str, Connector, str, Connector, int]
+
+
+def move_of(spec: TransitionSpec) -> Move:
+    """The move a transition makes, without where its mover came from."""
+    return (
+        spec.mover,
+        spec.mover_connector,
+        spec.target,
+        spec.target_connector,
+        spec.deflection_quarters,
+    )
+
+
+def offered(model: AssemblyModel, move: Move) -> TransitionSpec | None:
+    """The transition making ``move`` from the model's topology, when it allows one
+    (as :func:`transition_candidates` would offer it)."""
+    mover, mover_connector, target, target_connector, quarters = move
+    topo = model.topology
+    if mover not in topo.module_ids or target not in topo.module_ids:
+        return None
+    i, j = topo.index_of(mover), topo.index_of(target)
+    parts = _mover_parts(model, i)
+    if parts is None:
+        return None
+    subtree, parent_port, mover_input, released = parts
+    if j in subtree or j == model.parent[i]:
+        return None
+    if mover_connector not in _free(topo, mover) or target_connector not in _free(topo, target):
+        return None
+    return TransitionSpec(
+        mover,
+        mover_connector,
+        target,
+        target_connector,
+        quarters,
+        parent_port,
+        mover_input,
+        released,
+    )
 
 
 def _free(topology: Topology, module_id: str) -> list[Connector]:

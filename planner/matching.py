@@ -11,8 +11,11 @@ and each of them has one move that puts it in place: its *goal move*.
 A sharper bound counts two for a module out of place that hangs on its goal parent
 already (at another connector or deflection): a transition never mates a module to
 the parent it releases (M_R differs from M_P), so that module must move away and come
-back. Still admissible and consistent: one transition changes one module's count, by
-at most one (2 to 1, 1 to 0, or up).
+back. Two as well for one whose goal input is its input now: a transition mates the
+mover by a free connector, never by the input it hangs by, so the first move leaves
+that connector free and a second one mates it (a chain's module that must hang by the
+same connector elsewhere). Still admissible and consistent: one transition changes
+one module's count, by at most one (2 to 1, 1 to 0, or up).
 
 The matching: the identity when the start and the goal name the same modules (the
 goal was written from the start, or ``match="exact"``); otherwise the modules at the
@@ -106,11 +109,14 @@ class MatchedMeasure:
             self.want[m] = (back.get(parent, parent), pc, ic, q)
 
     def _moves_left(self, module: str, attachment: Attachment | None) -> int:
-        """0 in place, 2 on its goal parent but otherwise wrong, else 1 (module docstring)."""
+        """0 in place, 2 on its goal parent or by its goal input but otherwise wrong,
+        else 1 (module docstring)."""
         want = self.want[module]
         if attachment == want:
             return 0
-        return 2 if attachment is not None and attachment[0] == want[0] else 1
+        if attachment is not None and (attachment[0] == want[0] or attachment[2] == want[2]):
+            return 2
+        return 1
 
     def out_of_place(self, topology: Topology) -> dict[str, int]:
         """The modules whose attachment is not their match's, each with its moves left."""

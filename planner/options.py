@@ -39,6 +39,9 @@ class PlanOptions:
         weight: A* orders by ``g + weight * h``; 1 finds the fewest transitions among
             those found feasible, above 1 (weighted A*, the default 2) at most
             ``weight`` times as many, usually much sooner.
+        shorten: once a plan is found, look for a shorter one in which a module the
+            plan moves more than once moves once (:mod:`planner.shorten`), for as long
+            as the search took (at least 2 s) within ``time_limit_s``.
         settings: the primitives' tunable defaults (OMPL time per motion, IK effort,
             the motion model, tolerances); ``ompl_planner`` above overrides theirs.
 
@@ -56,6 +59,7 @@ class PlanOptions:
     max_path_modules: int = 4
     heuristic: Literal["matching", "counts"] = "matching"
     weight: float = 2.0
+    shorten: bool = True
     settings: PlanSettings = field(default_factory=PlanSettings)
 
     def __post_init__(self) -> None:
@@ -81,4 +85,6 @@ class PlanOptions:
             raise InputError(f"heuristic must be 'matching' or 'counts', got {self.heuristic!r}")
         if not (isinstance(self.weight, int | float) and 1.0 <= self.weight <= 100.0):
             raise InputError(f"weight must be a number in [1, 100], got {self.weight!r}")
+        if not isinstance(self.shorten, bool):
+            raise InputError(f"shorten must be true or false, got {self.shorten!r}")
         object.__setattr__(self, "goal_joint_states", tuple(self.goal_joint_states))

@@ -33,6 +33,7 @@ from planner.matching import MatchedMeasure
 from planner.options import ALL_MODULES, PlanOptions
 from planner.rotation import realize_rotation
 from planner.search import Candidate, search
+from planner.shorten import Step, shorten
 from planner.transition import PreparedTransition, finish_transition, prepare_transition
 from planner.validation import configuration_problems
 from topology.canonical import module_mapping
@@ -213,6 +214,47 @@ def _goal_targets(
     return out
 
 
+def _step(node: _Node) -> Step:
+    """A node of the plan found (every one past the start has its motion)."""
+    assert node.prepared is not None and node.draft is not None
+    return Step(node.prepared.spec, node.state, node.draft)
+
+
+#: Shortening a found plan may take as long as the search took, and at least this (s),
+#: within the run's time limit.
+SHORTEN_MIN_S = 2.0
+
+Realized = tuple[PlanState, StepDraft]
+
+
+def _shortened(
+    ctx: PlanContext,
+    start: PlanState,
+    steps: list[Step],
+    realize_move: Callable[[PlanState, TransitionSpec], Realized | None],
+    measure: GoalMeasure,
+    should_stop: Callable[[], bool] | None,
+) -> list[Step]:
+    """``steps`` shortened (:mod:`planner.shorten`) on a budget of their own: as long as
+    the search took (at least ``SHORTEN_MIN_S``), within the run's limit."""
+    movers = [s.spec.mover for s in steps]
+    if len(set(movers)) == len(movers):
+        return steps  # no module moves twice: nothing to shorten
+    main = ctx.budget
+    allowance_s = min(main.remaining_s(), max(SHORTEN_MIN_S, main.elapsed_s()))
+    if allowance_s <= 0.0:
+        return steps
+    t0 = time.perf_counter()
+    ctx.budget = Budget(max_time_s=allowance_s, should_stop=should_stop)
+    try:
+        shorter = shorten(start, steps, realize=realize_move, is_goal=measure.is_goal)
+    finally:
+        ctx.budget = main
+    ctx.stats.extra["shortened_by"] = len(steps) - len(shorter)
+    ctx.stats.extra["shorten_time_s"] = time.perf_counter() - t0
+    return shorter
+
+
 def plan(
     start: Configuration,
     goal: Configuration,
@@ -309,12 +351,23 @@ def plan(
         retry=_another_alignment,
         weight=options.weight,
     )
-    drafts = [n.draft for n in result.nodes if n.draft is not None]
-    targets = _goal_targets(result.nodes[-1].state, goal, goal_topology, options)
+    steps = [_step(n) for n in result.nodes[1:]]
+    if options.shorten:
+
+        def realize_move(state: PlanState, spec: TransitionSpec) -> Realized | None:
+            for again in (spec, *_goal_move_retries(spec)):
+                prepared = prepare(state, again)
+                draft = None if prepared is None else finish_transition(ctx, prepared)
+                if prepared is not None and draft is not None:
+                    return prepared.after, draft
+            return None
+
+        steps = _shortened(ctx, first.state, steps, realize_move, measure, should_stop)
+    final = steps[-1].after if steps else first.state
+    drafts = [s.draft for s in steps]
+    targets = _goal_targets(final, goal, goal_topology, options)
     if targets:
-        _, draft = realize_rotation(
-            ctx, result.nodes[-1].state, targets, "to the goal joint states"
-        )
+        _, draft = realize_rotation(ctx, final, targets, "to the goal joint states")
         drafts.append(draft)
     summary = stats.as_dict()
     summary.update(
@@ -324,6 +377,8 @@ def plan(
         planner=options.planner,
         ompl_planner=options.ompl_planner,
         match=options.match,
+        weight=options.weight,
+        shorten=options.shorten,
     )
     claim = GoalMatch(match=options.match, joint_states=list(options.goal_joint_states))
     return build_document(

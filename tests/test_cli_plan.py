@@ -68,11 +68,13 @@ def test_plan_options_reach_the_planner(files: Path) -> None:
         "1",
         "--time-limit",
         "60",
+        "--no-shorten",
     ]
     out = run(args, files)
     assert out.returncode == 0, out.stderr
     stats = json.loads((files / "p.json").read_text())["stats"]
     assert stats["planner"] == "bfs" and stats["ompl_planner"] == "KPIECE1"
+    assert stats["shorten"] is False
 
 
 def test_invalid_start_exits_1_with_the_problems(files: Path) -> None:

@@ -53,6 +53,18 @@ def test_a_module_on_its_goal_parent_at_another_connector_counts_two() -> None:
     assert _distances(goal, 2)[start] == 2
 
 
+def test_a_module_that_must_hang_elsewhere_by_its_input_counts_two() -> None:
+    # m4 hangs on m3.C by D; the goal hangs it on m2.B by D again: D is taken until a
+    # first move frees it, so one transition cannot do it
+    start = chain(4).topology
+    goal = _moved(start, "m4", "m2", "B")
+    measure = MatchedMeasure(start, goal, exact=True)
+    assert measure.out_of_place(start) == {"m4": 2}
+    one = {apply_transition(start, s) for s in transition_candidates(AssemblyModel.of(start))}
+    assert goal not in one
+    assert _distances(goal, 2)[start] == 2
+
+
 def test_the_bound_is_admissible_and_consistent_on_every_nearby_topology() -> None:
     goal = _moved(chain(3).topology, "m3", "m1", "B")
     distances = _distances(goal, 2)

@@ -136,7 +136,8 @@ def test_one_set_of_plan_defaults() -> None:
     assert plan_options(options) == library
     args = build_parser().parse_args(["plan", "s.json", "g.json", "-o", "p.json"])
     given = [args.planner, args.ompl_planner, args.time_limit, args.seed, args.max_expansions]
-    assert given == [None] * 5  # nothing of its own: PlanOptions' defaults
+    given += [args.shorten, args.weight, args.heuristic]
+    assert given == [None] * 8  # nothing of its own: PlanOptions' defaults
     # every spelling of "all goal modules" and of "none" means the same
     for spelling in (None, "all", ["*"], ["M_C", "*"]):
         assert joint_states(spelling) == ("*",)

@@ -72,6 +72,15 @@ def register(sub: Any) -> None:
         "1 for the fewest (default 2)",
     )
     parser.add_argument(
+        "--no-shorten",
+        dest="shorten",
+        action="store_false",
+        default=None,
+        help="return the first plan found, without looking for a shorter one in which a "
+        "module moved more than once moves once (by default up to as long as the search "
+        "took, within the time limit)",
+    )
+    parser.add_argument(
         "--match",
         choices=("renaming", "exact"),
         help="match the goal up to renaming modules (default) or by module id",
@@ -131,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
         "match": args.match,
         "heuristic": args.heuristic,
         "weight": args.weight,
+        "shorten": args.shorten,
         "goal_joint_states": goal_joints_arg(args.goal_joints),
     }
     options = PlanOptions(**{name: value for name, value in given.items() if value is not None})

@@ -111,6 +111,7 @@ def plan_options(options: dict[str, Any]) -> PlanOptions:
         time_limit_s=float(options.get("time_limit_s") or _LIBRARY.time_limit_s),
         max_expansions=options.get("max_expansions") or _LIBRARY.max_expansions,
         seed=int(options.get("seed", _LIBRARY.seed)),
+        shorten=bool(options.get("shorten", _LIBRARY.shorten)),
         match=options.get("match", _LIBRARY.match),
         goal_joint_states=joint_states(options.get("goal_joint_states")),
     )
@@ -139,6 +140,11 @@ class PlanRequest(_Request):
         _LIBRARY.max_expansions, ge=1, le=10_000_000, description="null: the default"
     )
     seed: Annotated[int, Strict()] = Field(_LIBRARY.seed, ge=0, le=2**32 - 1)
+    shorten: Annotated[bool, Strict()] = Field(
+        _LIBRARY.shorten,
+        description="once a plan is found, look for a shorter one in which a module moved "
+        "more than once moves once (for as long as the search took, within the time limit)",
+    )
     match: Literal["renaming", "exact"] = Field(
         _LIBRARY.match, description="goal matched up to renaming modules, or by exact ids"
     )
