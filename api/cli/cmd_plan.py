@@ -156,7 +156,13 @@ def run(args: argparse.Namespace) -> int:
     end = document.steps[-1].waypoints[-1].t_s if document.steps else 0.0
     print(
         f"plan: {len(document.steps)} step(s), {end:.1f} s of motion, found in "
-        f"{stats['time_s']:.2f} s ({stats['nodes_expanded']} expanded); wrote {args.output}\n"
+        f"{stats['time_s']:.2f} s ({stats['nodes_expanded']} expanded"
+        + (
+            f"; {stats['shortened_by']} transition(s) fewer than first found"
+            if stats.get("shortened_by")
+            else ""
+        )
+        + f"); wrote {args.output}\n"
         f"  it reaches {describe_goal(claim.match, tuple(claim.joint_states))}"
         + (" (the goal was given as a topology)" if stats.get("goal") == "topology" else ""),
         file=sys.stdout,
