@@ -87,6 +87,10 @@ def test_malformed_bodies_are_4xx_problems(client: TestClient) -> None:
     )
     assert any(e["pointer"] == "#/colour" for e in extra["errors"])  # type: ignore[attr-defined]
     _problem(client.post("/plans", json=plan_request(time_limit_s=-1)), 422, "validation_error")
+    strict = _problem(
+        client.post("/plans", json=plan_request(shorten="no")), 422, "validation_error"
+    )
+    assert any(e["pointer"] == "#/shorten" for e in strict["errors"])  # type: ignore[attr-defined]
     _problem(client.post("/plans", json=plan_request(time_limit_s=1e9)), 422, "validation_error")
 
 

@@ -123,6 +123,16 @@ def test_topology_differences_name_the_connection() -> None:
     assert "M_P.A - M_R.A" in diff.detail and diff.pointer == "#/start/connections/2/deflection_deg"
 
 
+def test_a_plan_request_can_ask_for_the_first_plan_found() -> None:
+    from api.service.schemas import PlanRequest, plan_options
+
+    request = PlanRequest(start="cfg_a", goal="cfg_b", shorten=False)
+    options = plan_options(request.model_dump(exclude={"start", "goal"}))
+    assert options.shorten is False
+    # a request stored before the option existed plans as the library does
+    assert plan_options({"seed": 1}).shorten is True
+
+
 def test_one_set_of_plan_defaults() -> None:
     """The library's PlanOptions, ``modur plan`` and POST /plans plan alike by default."""
     from api.cli.main import build_parser
