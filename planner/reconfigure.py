@@ -28,6 +28,7 @@ from planner.budget import Budget, RunStats
 from planner.candidates import GoalMeasure, TransitionSpec, apply_transition, transition_candidates
 from planner.context import PlanContext, PlanState, StepDraft
 from planner.document import build_document
+from planner.faces import path_modules
 from planner.invariants import impossibility
 from planner.matching import MatchedMeasure
 from planner.options import ALL_MODULES, PlanOptions
@@ -160,10 +161,21 @@ GOAL_MOVE_ATTEMPTS = 2
 WIDER_PATH_MODULES = 2
 
 
-def _goal_move_retries(spec: TransitionSpec) -> list[TransitionSpec]:
+def _goal_move_retries(
+    state: PlanState, spec: TransitionSpec, max_path_modules: int
+) -> list[TransitionSpec]:
     """The further tries of a goal move whose first alignment failed: more of its path
-    moving, then the default path from perturbed starts."""
-    wider = [replace(spec, extra_path_modules=WIDER_PATH_MODULES)] if WIDER_PATH_MODULES else []
+    moving (when its path is longer than ``max_path_modules``: otherwise the same
+    modules move), then the default path from perturbed starts."""
+    model = state.model
+    path = path_modules(
+        model,
+        model.topology.index_of(spec.mover),
+        model.topology.index_of(spec.target),
+        model.n_modules,
+    )
+    longer = WIDER_PATH_MODULES and len(path) > max_path_modules
+    wider = [replace(spec, extra_path_modules=WIDER_PATH_MODULES)] if longer else []
     return [*wider, *(replace(spec, attempt=a) for a in range(1, GOAL_MOVE_ATTEMPTS))]
 
 
@@ -314,7 +326,7 @@ def plan(
             # a goal move is worth more inverse kinematics from other starts (it is a
             # local solve: the first start, the current state, can sit in a bad basin)
             # before the search turns to detours, of which there are many
-            for again in _goal_move_retries(spec):
+            for again in _goal_move_retries(node.state, spec, options.max_path_modules):
                 if prepared is not None:
                     break
                 prepared = prepare(node.state, again)
@@ -355,7 +367,7 @@ def plan(
     if options.shorten:
 
         def realize_move(state: PlanState, spec: TransitionSpec) -> Realized | None:
-            for again in (spec, *_goal_move_retries(spec)):
+            for again in (spec, *_goal_move_retries(state, spec, options.max_path_modules)):
                 prepared = prepare(state, again)
                 draft = None if prepared is None else finish_transition(ctx, prepared)
                 if prepared is not None and draft is not None:
