@@ -1,23 +1,23 @@
-"""Shortening a plan once found: a module the plan moves more than once, moved once.
+"""Shortening a plan once found: a module the plan moves more than once, moved less.
 
 Weighted A* returns the first plan it can realise, at most ``weight`` times as long as
 the fewest transitions it found feasible. Its usual excess is a detour: a module whose
 goal move could not be realised when it was first tried goes elsewhere first and moves
-on later (measured on the random walks: every plan longer than its walk moved some
-module more often than the walk did). Such a move may well be realisable at another
-point of the plan, once the moves around it are done in another order.
+on later (the plans longer than their walk that were traced on the random walks all
+moved some module more often than the walk did). Such a move may well be realisable
+at another point of the plan, once the moves around it are done in another order.
 
-:func:`shorten` tries, for every module the plan moves r > 1 times, the plan with
-those r moves replaced by one move to the module's final attachment (by none when it
-ends where it began), at each point between its first and its last move, the latest
-first (the fewest moves to realise again). A candidate is first checked on the
-topology alone: every move must be offered where it stands (:func:`planner.candidates.
-offered`) and the last topology must be a goal. Then the moves from that point on are
-realised again from the state there, in order; the first candidate realised
-completely becomes the plan, and the search for a shorter one starts over. It ends
-when no module moves twice or nothing shorter is realised; the caller bounds its time
-(the budget of the primitives), and the plan found so far is what it returns when
-that runs out.
+:func:`shorten` tries, for every module the plan moves r > 1 times, the plans with
+fewer of its moves: its first and last move only (r > 2; the first frees a connector
+the last may need), none when it ends where it began, and one move to its final
+attachment at each point between its first and its last move, the latest first. A
+candidate is first checked on the topology alone: every move must be offered where
+it stands (:func:`planner.candidates.offered`) and the last topology must be a goal.
+Then the moves from the first that differs on are realised again from the state
+there, in order; the first candidate realised completely becomes the plan, and the
+search for a shorter one starts over. It ends when no candidate is left or none is
+realised; the caller bounds its time (the budget of the primitives), and the plan
+found so far is what it returns when that runs out.
 
 >>> shorter = shorten(start, steps, realize=realize, is_goal=is_goal)  # doctest: +SKIP
 >>> len(shorter) <= len(steps)  # doctest: +SKIP
@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from planner.assembly import AssemblyModel
 from planner.candidates import Move, TransitionSpec, apply_transition, move_of, offered
 from planner.context import PlanState, StepDraft
+from planner.matching import attachments
 from topology.configuration import Topology
 from topology.errors import PlanningTimeout
 
@@ -49,16 +50,6 @@ class Step:
 
 #: Realises one transition from a state: the new state and its motion, or None.
 Realize = Callable[[PlanState, TransitionSpec], tuple[PlanState, StepDraft] | None]
-
-
-def _attachment(topology: Topology, module: str) -> tuple[str, str | None, str | None, int]:
-    """Where ``module`` hangs: (parent node, its connector, own input, quarters)."""
-    tree = topology.tree
-    i = topology.index_of(module)
-    port = tree.parent_port[i]
-    assert port is not None  # a module that moves is not on a dock's side
-    quarters = topology.connections[tree.parent_connection[i]].deflection_quarters
-    return (port.node, port.connector, tree.input_connector[i], quarters)
 
 
 def _feasible(topology: Topology, moves: list[Move], is_goal: Callable[[Topology], bool]) -> bool:
@@ -99,7 +90,7 @@ def shorter_sequences(
         where = [i for i, m in enumerate(moves) if m[0] == module]
         if len(where) < 2:
             continue
-        home = _attachment(topologies[where[0]], module) == _attachment(topologies[-1], module)
+        home = attachments(topologies[where[0]])[module] == attachments(topologies[-1])[module]
         for sequence in _options(moves, module, home):
             k = _diverge(sequence, moves)
             if _feasible(topologies[k], sequence[k:], is_goal):
