@@ -9,8 +9,10 @@ at another point of the plan, once the moves around it are done in another order
 
 :func:`shorten` tries, for every module the plan moves r > 1 times, the plans with
 fewer of its moves: its first and last move only (r > 2; the first frees a connector
-the last may need), none when it ends where it began, and one move to its final
-attachment at each point between its first and its last move, the latest first. A
+the last may need), the last at each point between the first and where it was (the
+modules it hangs on may move more easily with it on its goal place, or without it),
+none when it ends where it began, and one move to its final attachment at each point
+between its first and its last move; the latest points first. A
 candidate is first checked on the topology alone: every move must be offered where
 it stands (:func:`planner.candidates.offered`) and the last topology must be a goal.
 Then the moves from the first that differs on are realised again from the state
@@ -66,12 +68,14 @@ def _options(moves: list[Move], module: str, home: bool) -> Iterator[list[Move]]
     """The sequences with fewer moves of ``module`` (module docstring)."""
     where = [i for i, m in enumerate(moves) if m[0] == module]
     first, last = where[0], where[-1]
+    between = sum(1 for i in range(first, last) if moves[i][0] != module)
     if len(where) > 2:  # its first move (a connector freed) and its last, nothing between
-        yield [m for i, m in enumerate(moves) if i not in where[1:-1]]
+        kept = [m for i, m in enumerate(moves) if i not in where[1:]]
+        for p in range(first + 1 + between, first, -1):  # the last where it was, then earlier
+            yield [*kept[:p], moves[last], *kept[p:]]
     rest = [m for i, m in enumerate(moves) if m[0] != module]
     if home:
         yield rest  # it ends where it began: no move at all
-    between = sum(1 for i in range(first, last) if moves[i][0] != module)
     for p in range(first + between, first - 1, -1):  # the latest insertion point first
         yield [*rest[:p], moves[last], *rest[p:]]
 

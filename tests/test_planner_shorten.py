@@ -77,6 +77,35 @@ def test_a_module_that_ends_where_it_began_does_not_move() -> None:
     assert [move_of(s.spec) for s in shorter] == [("m3", "A", "m1", "A", 0)]
 
 
+def test_a_last_move_refused_where_it_was_is_tried_earlier() -> None:
+    # m3 moves (carrying m4) between m4's second and last move; m4's last move is refused
+    # once m3 has moved, so first-and-last-only fails there and works one point earlier
+    start = PlanState(chain(4))
+    m3_moves: Move = ("m3", "B", "m1", "A", 0)
+    moves = [DETOUR[0], DETOUR[1], m3_moves, DETOUR[2]]
+    steps = _plan(start, moves)
+    goal = _goal(steps[-1].after.topology)
+    states = [start, *(s.after for s in steps)]
+    found = list(shorter_sequences([s.topology for s in states], moves, goal))
+    assert found[:2] == [
+        (1, [DETOUR[0], m3_moves, DETOUR[2]]),  # the last where it was first
+        (1, [DETOUR[0], DETOUR[2], m3_moves]),
+    ]
+
+    def after_m3_refused(
+        state: PlanState, spec: TransitionSpec
+    ) -> tuple[PlanState, StepDraft] | None:
+        m3_on_m1 = any(
+            {p.node for p in c.ports} == {"m1", "m3"} for c in state.topology.connections
+        )
+        if move_of(spec) == DETOUR[2] and m3_on_m1:
+            return None
+        return _realize(state, spec)
+
+    shorter = shorten(start, steps, realize=after_m3_refused, is_goal=goal)
+    assert [move_of(s.spec) for s in shorter] == [DETOUR[0], DETOUR[2], m3_moves]
+
+
 def test_a_plan_whose_shortcuts_all_fail_is_returned_as_found() -> None:
     start = PlanState(chain(4))
     steps = _plan(start, DETOUR)
