@@ -226,6 +226,18 @@ def _goal_targets(
     return out
 
 
+def _transitions_needed(
+    measure: GoalMeasure, matched: MatchedMeasure | None, start: Topology, match: str
+) -> int:
+    """Transitions every plan needs at least: the counts bound, and with module ids
+    matched exactly also the matching's (a renaming may place modules elsewhere, so
+    the matching is then a guide, not a bound)."""
+    bound = measure.heuristic(start)
+    if matched is not None and match == "exact":
+        bound = max(bound, matched.h(start))
+    return bound
+
+
 def _step(node: _Node) -> Step:
     """A node of the plan found (every one past the start has its motion)."""
     assert node.prepared is not None and node.draft is not None
@@ -310,6 +322,7 @@ def plan(
     if options.heuristic == "matching":
         matched = MatchedMeasure(start_topology, goal_topology, exact=options.match == "exact")
     first = _Node(PlanState(start.with_topology(start_topology), touching))
+    lower_bound = _transitions_needed(measure, matched, start_topology, options.match)
 
     def prepare(state: PlanState, spec: TransitionSpec) -> PreparedTransition | None:
         return prepare_transition(
@@ -391,6 +404,7 @@ def plan(
         match=options.match,
         weight=options.weight,
         shorten=options.shorten,
+        transitions_lower_bound=lower_bound,
     )
     claim = GoalMatch(match=options.match, joint_states=list(options.goal_joint_states))
     return build_document(

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from api.cli.cmd_plan import _against_bound
 from tests.plan_checks import check_plan
 from tests.planner_problems import paper_goal, paper_start
 from topology import Configuration
@@ -51,6 +52,18 @@ def test_plan_writes_a_checked_plan_and_stays_quiet(files: Path) -> None:
     doc = PlanDocument.model_validate(json.loads((files / "plan.json").read_text()))
     assert doc.seed == 4 and [s.kind for s in doc.steps] == ["transition"]
     check_plan(doc, paper_goal())
+    # one transition, and no plan has fewer: nothing said about a bound
+    assert doc.stats["transitions_lower_bound"] == 1
+    assert "needs at least" not in out.stdout
+
+
+def test_plan_longer_than_the_bound_says_so() -> None:
+    assert _against_bound({"transitions": 7, "transitions_lower_bound": 5}) == (
+        "\n  7 transition(s); every plan needs at least 5 "
+        "(the fewest may lie between; --weight 1 searches for it)"
+    )
+    assert _against_bound({"transitions": 5, "transitions_lower_bound": 5}) == ""
+    assert _against_bound({"transitions": 5}) == ""  # a plan written before the bound
 
 
 def test_plan_options_reach_the_planner(files: Path) -> None:

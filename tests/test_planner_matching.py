@@ -11,8 +11,9 @@ from __future__ import annotations
 from collections import deque
 
 from planner.assembly import AssemblyModel
-from planner.candidates import apply_transition, transition_candidates
+from planner.candidates import GoalMeasure, apply_transition, transition_candidates
 from planner.matching import MatchedMeasure
+from planner.reconfigure import _transitions_needed
 from tests.planner_problems import chain
 from topology.configuration import Topology
 from topology.parts import Connection, Port
@@ -63,6 +64,19 @@ def test_a_module_that_must_hang_elsewhere_by_its_input_counts_two() -> None:
     one = {apply_transition(start, s) for s in transition_candidates(AssemblyModel.of(start))}
     assert goal not in one
     assert _distances(goal, 2)[start] == 2
+
+
+def test_the_plans_lower_bound_counts_the_matching_only_for_exact_ids() -> None:
+    # the same problem: by ids two transitions are needed; up to renaming the counts bound
+    # (one connection missing) is all that holds for every matching
+    start = chain(4).topology
+    goal = _moved(start, "m4", "m2", "B")
+    for match, least in (("exact", 2), ("renaming", 1)):
+        measure = GoalMeasure(goal, match)
+        matched = MatchedMeasure(start, goal, exact=match == "exact")
+        assert _transitions_needed(measure, matched, start, match) == least
+    assert _transitions_needed(GoalMeasure(goal, "exact"), None, start, "exact") == 1
+    assert _distances(goal, 2)[start] == 2  # and 2 is the truth
 
 
 def test_the_bound_is_admissible_and_consistent_on_every_nearby_topology() -> None:

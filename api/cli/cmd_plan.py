@@ -164,7 +164,19 @@ def run(args: argparse.Namespace) -> int:
         )
         + f"); wrote {args.output}\n"
         f"  it reaches {describe_goal(claim.match, tuple(claim.joint_states))}"
-        + (" (the goal was given as a topology)" if stats.get("goal") == "topology" else ""),
+        + (" (the goal was given as a topology)" if stats.get("goal") == "topology" else "")
+        + _against_bound(stats),
         file=sys.stdout,
     )
     return 0
+
+
+def _against_bound(stats: dict[str, Any]) -> str:
+    """A line saying how far the plan may be from the fewest transitions, when it may."""
+    have, least = stats.get("transitions"), stats.get("transitions_lower_bound")
+    if not isinstance(have, int) or not isinstance(least, int) or have <= least:
+        return ""
+    return (
+        f"\n  {have} transition(s); every plan needs at least {least} "
+        f"(the fewest may lie between; --weight 1 searches for it)"
+    )
