@@ -40,7 +40,7 @@ class PlanOptions:
             those found feasible, above 1 (weighted A*, the default 2) at most
             ``weight`` times as many, usually much sooner.
         shorten: once a plan is found, look for a shorter one in which a module the
-            plan moves more than once moves once (:mod:`planner.shorten`), for as long
+            plan moves more than once moves fewer times (:mod:`planner.shorten`), for as long
             as the search took (at least 2 s) within ``time_limit_s``.
         settings: the primitives' tunable defaults (OMPL time per motion, IK effort,
             the motion model, tolerances); ``ompl_planner`` above overrides theirs.

@@ -174,8 +174,11 @@ def _goal_move_retries(
         model.topology.index_of(spec.target),
         model.n_modules,
     )
-    longer = WIDER_PATH_MODULES and len(path) > max_path_modules
-    wider = [replace(spec, extra_path_modules=WIDER_PATH_MODULES)] if longer else []
+    wider = (
+        [replace(spec, extra_path_modules=WIDER_PATH_MODULES)]
+        if len(path) > max_path_modules
+        else []
+    )
     return [*wider, *(replace(spec, attempt=a) for a in range(1, GOAL_MOVE_ATTEMPTS))]
 
 

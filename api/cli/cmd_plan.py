@@ -77,7 +77,7 @@ def register(sub: Any) -> None:
         action="store_false",
         default=None,
         help="return the first plan found, without looking for a shorter one in which a "
-        "module moved more than once moves once (by default up to as long as the search "
+        "module moved more than once moves fewer times (by default up to as long as the search "
         "took, within the time limit)",
     )
     parser.add_argument(

@@ -143,7 +143,7 @@ class PlanRequest(_Request):
     shorten: Annotated[bool, Strict()] = Field(
         _LIBRARY.shorten,
         description="once a plan is found, look for a shorter one in which a module moved "
-        "more than once moves once (for as long as the search took, within the time limit)",
+        "more than once moves fewer times (for as long as the search took, within the time limit)",
     )
     match: Literal["renaming", "exact"] = Field(
         _LIBRARY.match, description="goal matched up to renaming modules, or by exact ids"
