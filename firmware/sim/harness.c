@@ -205,7 +205,20 @@ static void check_port_opened(uint64_t *t0_wall)
         *t0_wall += (uint64_t)H.boot_delay_ms * 1000000ull; /* the chip did not run */
     }
     __sync_synchronize();
-    H.pty.pty.in.read = H.pty.pty.in.write; /* drop what arrived while booting */
+    H.pty.pty.in.read = H.pty.pty.in.write; /* drop what the chip sent before its reset */
+    H.port_opened = 1;
+}
+
+/* With reset on open, the chip's bytes reach the port only after a host opened it and
+ * so reset the chip, as on a Mega whose host only listens from its open on. Until the
+ * harness has seen the open (a loaded machine can delay that by many milliseconds) the
+ * power-on HELLO would otherwise reach the host before the reset's, with the wrong
+ * reset cause. */
+static void on_uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq, (void)param;
+    if (H.port_opened)
+        avr_raise_irq(H.pty.irq + IRQ_UART_PTY_BYTE_IN, value);
 }
 
 /* Catching up unpaced after the harness was starved of CPU is limited to this much
@@ -270,6 +283,12 @@ static int start(const harness_args_t *a)
     arm_quantum();
     uart_pty_init(H.avr, &H.pty);
     uart_pty_connect(&H.pty, '0');
+    H.port_opened = !a->reset_on_open;
+    if (a->reset_on_open) { /* the chip's output passes the gate of on_uart_out */
+        avr_irq_t *out = avr_io_getirq(H.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT);
+        avr_unconnect_irq(out, H.pty.irq + IRQ_UART_PTY_BYTE_IN);
+        avr_irq_register_notify(out, on_uart_out, NULL);
+    }
 
     H.inotify_fd = -1;
     if (a->reset_on_open) {

@@ -53,6 +53,7 @@ typedef struct {
     double speed;
     long boot_delay_ms;
     int inotify_fd;
+    int port_opened; /* the chip's output reaches the port (see on_uart_out) */
     volatile sig_atomic_t stop;
 } harness_t;
 
