@@ -30,7 +30,9 @@ def service_client(db_path: Path, **settings: Any) -> Iterator[TestClient]:
         yield client
 
 
-def wait_final(client: Any, url: str, timeout_s: float = 20.0) -> dict[str, Any]:
+# The waits are long because a loaded machine spawns the planning and bridge processes
+# slowly; they end as soon as the status is there.
+def wait_final(client: Any, url: str, timeout_s: float = 60.0) -> dict[str, Any]:
     deadline = time.monotonic() + timeout_s
     while True:
         body: dict[str, Any] = client.get(url).json()
@@ -39,11 +41,11 @@ def wait_final(client: Any, url: str, timeout_s: float = 20.0) -> dict[str, Any]
         time.sleep(0.05)
 
 
-def wait_status(client: Any, url: str, status: str, timeout_s: float = 20.0) -> dict[str, Any]:
+def wait_status(client: Any, url: str, status: str, timeout_s: float = 60.0) -> dict[str, Any]:
     deadline = time.monotonic() + timeout_s
     while True:
         body: dict[str, Any] = client.get(url).json()
-        if body["status"] == status or time.monotonic() > deadline:
+        if body["status"] == status or body["status"] in TERMINAL or time.monotonic() > deadline:
             return body
         time.sleep(0.02)
 

@@ -138,7 +138,7 @@ def test_estop_stops_everything(client: TestClient) -> None:
     r = client.post("/estop", headers=AUTH)
     assert r.status_code == 200
     body = r.json()
-    assert body["stopped"] == ["M_C", "M_P", "M_R"] and body["failed"] == {}
+    assert body["stopped"] == ["M_C", "M_P", "M_R"] and body["failed"] == {}, body
     assert [location.rsplit("/", 1)[1]] == body["aborted_executions"]
     assert wait_final(client, location)["status"] == "aborted"
     # the devices latched the stop: nothing runs until the operator clears it

@@ -300,10 +300,7 @@ class BridgeRobot:
             for module_id, client in sorted(self._clients.items()):
                 if module_id in busy or out[module_id] is not None:
                     continue
-                try:
-                    client.estop()  # confirmed by its ACK
-                except BridgeError as exc:
-                    out[module_id] = str(exc)
+                out[module_id] = _confirm_stop(module_id, client)
         return out
 
     def close(self) -> None:
@@ -318,6 +315,24 @@ class BridgeRobot:
             self._server.stop()
         if self._live is not None:
             self._live.close()
+
+
+def _confirm_stop(module_id: str, client: ModuleClient, attempts: int = 3) -> str | None:
+    """STOP to an idle module until one is acknowledged: None, or why none was.
+
+    STOP runs on every receipt and changes nothing the second time, so a confirmation
+    lost to a busy host (a reply that came too late, a keep-alive's command crossing
+    the emergency STOP) is asked for again rather than reported as a failed stop.
+    """
+    error = "not tried"
+    for attempt in range(attempts):
+        try:
+            client.estop()  # confirmed by its ACK
+            return None
+        except BridgeError as exc:
+            error = str(exc)
+            _log.warning("module %s: STOP %d not confirmed: %s", module_id, attempt + 1, exc)
+    return error
 
 
 def _recorder(
