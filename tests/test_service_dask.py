@@ -43,7 +43,8 @@ def _plan(server: Server, expansions: int) -> str:
 def test_a_plan_runs_on_a_worker_and_reports_progress(server: Server, cluster: Cluster) -> None:
     location = _plan(server, 60)  # the test planner: 10 ms an expansion
     events: list[str] = []
-    with server.http.stream("GET", location + "/events") as stream:
+    # a read may wait for the 15 s keep-alive while the job is queued on a busy machine
+    with server.http.stream("GET", location + "/events", timeout=60.0) as stream:
         for line in stream.iter_lines():
             if line.startswith("event: "):
                 events.append(line[7:])

@@ -54,7 +54,7 @@ def test_serves_plans_and_events_and_stops_cleanly(tmp_path: Path, servers: list
     r = _plan(server.http, max_expansions=30)
     assert r.status_code == 202
     events = []
-    with server.http.stream("GET", r.headers["location"] + "/events") as stream:
+    with server.http.stream("GET", r.headers["location"] + "/events", timeout=60.0) as stream:
         assert stream.headers["content-type"].startswith("text/event-stream")
         for line in stream.iter_lines():
             if line.startswith("event: "):
