@@ -85,6 +85,7 @@ def _worker(root: Path, overrides: dict[str, Any]) -> None:
                 expanded=doc.stats["nodes_expanded"],
                 ik_calls=doc.stats["ik_calls"],
                 replay_ok=report.ok,
+                reversed=bool(doc.stats.get("reversed", False)),
             )
         print(json.dumps(out), flush=True)
 

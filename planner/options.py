@@ -42,6 +42,10 @@ class PlanOptions:
         shorten: once a plan is found, look for a shorter one in which a module the
             plan moves more than once moves fewer times (:mod:`planner.shorten`), for as long
             as the search took (at least 2 s) within ``time_limit_s``.
+        reverse: when the plan found has more transitions than every plan needs at
+            least, also plan from the goal back to the start and turn that plan round
+            (:mod:`planner.reverse`), on the same allowance as shortening; the turned
+            plan is kept only when it replays without a violation and is shorter.
         settings: the primitives' tunable defaults (OMPL time per motion, IK effort,
             the motion model, tolerances); ``ompl_planner`` above overrides theirs.
 
@@ -60,6 +64,7 @@ class PlanOptions:
     heuristic: Literal["matching", "counts"] = "matching"
     weight: float = 2.0
     shorten: bool = True
+    reverse: bool = True
     settings: PlanSettings = field(default_factory=PlanSettings)
 
     def __post_init__(self) -> None:
@@ -87,4 +92,6 @@ class PlanOptions:
             raise InputError(f"weight must be a number in [1, 100], got {self.weight!r}")
         if not isinstance(self.shorten, bool):
             raise InputError(f"shorten must be true or false, got {self.shorten!r}")
+        if not isinstance(self.reverse, bool):
+            raise InputError(f"reverse must be true or false, got {self.reverse!r}")
         object.__setattr__(self, "goal_joint_states", tuple(self.goal_joint_states))

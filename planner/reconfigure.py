@@ -24,6 +24,7 @@ import numpy as np
 
 from kinematics.constants import CONNECTOR_INDEX
 from kinematics.module import slg_to_pose
+from kinematics.replay import replay
 from planner.budget import Budget, RunStats
 from planner.candidates import GoalMeasure, TransitionSpec, apply_transition, transition_candidates
 from planner.context import PlanContext, PlanState, StepDraft
@@ -32,6 +33,7 @@ from planner.faces import path_modules
 from planner.invariants import impossibility
 from planner.matching import MatchedMeasure
 from planner.options import ALL_MODULES, PlanOptions
+from planner.reverse import final_topology, reversed_drafts
 from planner.rotation import realize_rotation
 from planner.search import Candidate, search
 from planner.shorten import Step, shorten
@@ -39,9 +41,16 @@ from planner.transition import PreparedTransition, finish_transition, prepare_tr
 from planner.validation import configuration_problems
 from topology.canonical import module_mapping
 from topology.configuration import Configuration, Topology
-from topology.errors import InvalidProblem, NoPlanFound
+from topology.errors import (
+    InvalidProblem,
+    ModurError,
+    NoPlanFound,
+    PlanningCancelled,
+    PlanningTimeout,
+)
 from topology.parts import Connection
 from topology.plan import GoalMatch, PlanDocument
+from topology.units import deg_to_rad
 
 __all__ = ["plan"]
 
@@ -407,8 +416,31 @@ def plan(
         match=options.match,
         weight=options.weight,
         shorten=options.shorten,
+        reverse=options.reverse,
         transitions_lower_bound=lower_bound,
     )
+    if options.reverse and summary["transitions"] > lower_bound:
+        t_reverse = time.perf_counter()
+        try:
+            turned = _turned_round(
+                ctx, first.state, start, goal, options, summary["transitions"], should_stop
+            )
+        except PlanningCancelled:
+            raise
+        except ModurError:  # the plan found stands; turning another round is optional
+            turned = None
+        summary.update(
+            reverse_time_s=time.perf_counter() - t_reverse,
+            reversed=turned is not None,
+            reverse_rejected=int(ctx.stats.extra.get("reverse_rejected", 0)),
+        )
+        if turned is not None:
+            drafts = turned
+            summary.update(
+                plan_length=len(drafts),
+                transitions=sum(d.kind == "transition" for d in drafts),
+            )
+        summary["time_s"] = time.perf_counter() - t0
     claim = GoalMatch(match=options.match, joint_states=list(options.goal_joint_states))
     return build_document(
         start,
@@ -419,3 +451,124 @@ def plan(
         motion=settings.motion,
         goal_match=claim,
     )
+
+
+def _join(
+    ctx: PlanContext, state: PlanState, targets: dict[str, np.ndarray]
+) -> list[StepDraft] | None:
+    """Rotations that bring ``targets``' modules to their poses: one module at a time
+    (the deepest first, so a module swings a subtree already in its final shape),
+    else all at once; None when neither is found."""
+    tree = state.topology.tree
+    order = sorted(targets, key=lambda m: -tree.depth[state.topology.index_of(m)])
+    drafts: list[StepDraft] = []
+    current = state
+    try:
+        for module in order:
+            current, draft = realize_rotation(
+                ctx,
+                current,
+                {module: targets[module]},
+                "to the joint states the reversed plan begins from",
+            )
+            drafts.append(draft)
+        return drafts
+    except NoPlanFound:
+        pass  # a module's rotation alone collides on the way: all of them together
+    except PlanningTimeout:
+        return None
+    try:
+        return [
+            realize_rotation(
+                ctx, state, targets, "to the joint states the reversed plan begins from"
+            )[1]
+        ]
+    except (NoPlanFound, PlanningTimeout):
+        return None
+
+
+def _end_joint_states(start: Configuration, plan_back: PlanDocument) -> dict[str, np.ndarray]:
+    """Every module's joint state where ``plan_back`` ends (rad)."""
+    joints = {m: start.slg_of(m) for m in start.module_ids}
+    for step in plan_back.steps:
+        for waypoint in step.waypoints:
+            for module, angles in waypoint.slg_deg.items():
+                joints[module] = deg_to_rad(np.asarray(angles, dtype=float))
+    return joints
+
+
+#: Time left of the run that the plan back may not use: the join and the replay of
+#: the turned plan (s).
+REVERSE_RESERVE_S = 3.0
+
+
+def _turned_round(
+    ctx: PlanContext,
+    first: PlanState,
+    start: Configuration,
+    goal: Configuration,
+    options: PlanOptions,
+    forward_transitions: int,
+    should_stop: Callable[[], bool] | None,
+) -> list[StepDraft] | None:
+    """The drafts of a plan from the goal back to the start turned round
+    (:mod:`planner.reverse`), when it has fewer than ``forward_transitions`` and the
+    simulator replays it without a violation; else None. It runs on the allowance
+    shortening has: as long as the search took (at least ``SHORTEN_MIN_S``), within the
+    run's limit."""
+    main = ctx.budget
+    allowance_s = min(main.remaining_s() - REVERSE_RESERVE_S, max(SHORTEN_MIN_S, main.elapsed_s()))
+    if allowance_s < 1.0:
+        return None
+    back_options = replace(options, goal_joint_states=(), time_limit_s=allowance_s, reverse=False)
+    try:
+        back = plan(goal, start, back_options, should_stop=should_stop)
+    except (NoPlanFound, PlanningTimeout, InvalidProblem):
+        return None
+    if back.stats["transitions"] >= forward_transitions:
+        return None
+    end = final_topology(goal.topology, back)
+    start_topology = start.topology.locked_only()
+    rename = {m: m for m in end.module_ids} if end == start_topology else None
+    if rename is None and options.match == "renaming":
+        rename = module_mapping(end, start_topology)
+    if rename is None:  # pragma: no cover - the search back ended on the start
+        return None
+    drafts = reversed_drafts(back, rename)
+    targets = {}
+    for module, q in _end_joint_states(goal, back).items():
+        own = rename[module]
+        if np.max(np.abs(start.slg_of(own) - q)) > SAME_JOINT_STATE_RAD:
+            inp = first.model.input_connector[first.topology.index_of(own)]
+            targets[own] = slg_to_pose(q, inp)[0]
+    if targets:
+        # to where the turned plan begins; its first step locks faces that meet there
+        touching = set(first.touching)
+        if drafts and drafts[0].connect is not None:
+            touching.add(replace(drafts[0].connect, locked=False))
+        joins = _join(ctx, PlanState(first.configuration, frozenset(touching)), targets)
+        if joins is None:
+            return None
+        last = joins[-1]
+        if drafts and drafts[0].kind == "transition" and not drafts[0].module_ids:
+            drafts[0] = replace(
+                drafts[0],
+                module_ids=last.module_ids,
+                times_s=last.times_s,
+                slg_rad=last.slg_rad,
+            )
+            joins = joins[:-1]
+        drafts[:0] = joins
+    document = build_document(
+        start,
+        goal,
+        drafts,
+        stats={},
+        seed=options.seed,
+        motion=ctx.settings.motion,
+        goal_match=GoalMatch(match=options.match, joint_states=list(options.goal_joint_states)),
+    )
+    if not replay(document, motion=ctx.settings.motion).ok:
+        ctx.stats.extra["reverse_rejected"] = 1  # it did not replay without a violation
+        return None
+    return drafts

@@ -82,12 +82,13 @@ def test_plan_options_reach_the_planner(files: Path) -> None:
         "--time-limit",
         "60",
         "--no-shorten",
+        "--no-reverse",
     ]
     out = run(args, files)
     assert out.returncode == 0, out.stderr
     stats = json.loads((files / "p.json").read_text())["stats"]
     assert stats["planner"] == "bfs" and stats["ompl_planner"] == "KPIECE1"
-    assert stats["shorten"] is False
+    assert stats["shorten"] is False and stats["reverse"] is False
 
 
 def test_invalid_start_exits_1_with_the_problems(files: Path) -> None:

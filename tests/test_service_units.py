@@ -126,11 +126,12 @@ def test_topology_differences_name_the_connection() -> None:
 def test_a_plan_request_can_ask_for_the_first_plan_found() -> None:
     from api.service.schemas import PlanRequest, plan_options
 
-    request = PlanRequest(start="cfg_a", goal="cfg_b", shorten=False)
+    request = PlanRequest(start="cfg_a", goal="cfg_b", shorten=False, reverse=False)
     options = plan_options(request.model_dump(exclude={"start", "goal"}))
-    assert options.shorten is False
-    # a request stored before the option existed plans as the library does
-    assert plan_options({"seed": 1}).shorten is True
+    assert options.shorten is False and options.reverse is False
+    # a request stored before the options existed plans as the library does
+    stored = plan_options({"seed": 1})
+    assert stored.shorten is True and stored.reverse is True
 
 
 def test_one_set_of_plan_defaults() -> None:

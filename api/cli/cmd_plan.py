@@ -81,6 +81,15 @@ def register(sub: Any) -> None:
         "took, within the time limit)",
     )
     parser.add_argument(
+        "--no-reverse",
+        dest="reverse",
+        action="store_false",
+        default=None,
+        help="do not also plan from the goal back to the start when the plan found may not "
+        "be the shortest (by default a plan back that has fewer transitions is turned round "
+        "and kept when it replays without a violation)",
+    )
+    parser.add_argument(
         "--match",
         choices=("renaming", "exact"),
         help="match the goal up to renaming modules (default) or by module id",
@@ -141,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
         "heuristic": args.heuristic,
         "weight": args.weight,
         "shorten": args.shorten,
+        "reverse": args.reverse,
         "goal_joint_states": goal_joints_arg(args.goal_joints),
     }
     options = PlanOptions(**{name: value for name, value in given.items() if value is not None})

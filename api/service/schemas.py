@@ -112,6 +112,7 @@ def plan_options(options: dict[str, Any]) -> PlanOptions:
         max_expansions=options.get("max_expansions") or _LIBRARY.max_expansions,
         seed=int(options.get("seed", _LIBRARY.seed)),
         shorten=bool(options.get("shorten", _LIBRARY.shorten)),
+        reverse=bool(options.get("reverse", _LIBRARY.reverse)),
         match=options.get("match", _LIBRARY.match),
         goal_joint_states=joint_states(options.get("goal_joint_states")),
     )
@@ -144,6 +145,11 @@ class PlanRequest(_Request):
         _LIBRARY.shorten,
         description="once a plan is found, look for a shorter one in which a module moved "
         "more than once moves fewer times (for as long as the search took, within the time limit)",
+    )
+    reverse: Annotated[bool, Strict()] = Field(
+        _LIBRARY.reverse,
+        description="when the plan found may not be the shortest, also plan from the goal back "
+        "to the start and keep that plan turned round if it is shorter and replays",
     )
     match: Literal["renaming", "exact"] = Field(
         _LIBRARY.match, description="goal matched up to renaming modules, or by exact ids"
