@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import threading
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -297,6 +298,13 @@ class BridgeRobot:
             except (BridgeError, OSError) as exc:
                 out[module_id] = str(exc)
         with self._io:
+            # An execution that registered meanwhile owns its links from here on: it
+            # is stopped too, and its modules are not asked while it may hold them.
+            with self._lock:
+                late = {id(e): e for e in self._running.values() if id(e) not in executors}
+                busy |= set(self._running)
+            for executor in late.values():
+                executor.estop()
             for module_id, client in sorted(self._clients.items()):
                 if module_id in busy or out[module_id] is not None:
                     continue
@@ -326,6 +334,8 @@ def _confirm_stop(module_id: str, client: ModuleClient, attempts: int = 3) -> st
     """
     error = "not tried"
     for attempt in range(attempts):
+        if attempt:
+            time.sleep(0.1)  # a command another thread has in flight is answered meanwhile
         try:
             client.estop()  # confirmed by its ACK
             return None
