@@ -186,19 +186,24 @@ def axis_start(
     state: PlanState,
     space: MotionSpace,
     ends: tuple[tuple[int, int], tuple[int, int]],
+    *,
+    start: FloatArray | None = None,
+    tag: int = 0,
 ) -> FloatArray | None:
-    """The position-and-axis alignment shared by the four deflections.
+    """The position-and-axis alignment shared by the four deflections, solved from
+    ``start`` (default: where the modules stand).
 
-    None when even that cannot be reached: then no deflection can. Cached for the run
-    by the local kinematic chain (:func:`planner.move_cache.local_key`), so nodes that
-    differ only away from the path between the faces share one solve.
+    None when even that cannot be reached from there: then no deflection can. Cached
+    for the run by the local kinematic chain (:func:`planner.move_cache.local_key`) and
+    ``tag`` (which start), so nodes that differ only away from the path between the
+    faces share one solve.
     """
     from planner.move_cache import local_key  # it builds on path_modules above
 
-    key = local_key(state, space, ends)
+    key = (local_key(state, space, ends), tag)
     if key in ctx.axis_cache:
         ctx.stats.extra["axis_cache_hits"] = ctx.stats.extra.get("axis_cache_hits", 0) + 1
         return ctx.axis_cache[key]
-    outcome = solve_face(ctx, space, ends, None, 0.0, space.q0)
+    outcome = solve_face(ctx, space, ends, None, 0.0, space.q0 if start is None else start)
     ctx.axis_cache[key] = outcome.q
     return outcome.q

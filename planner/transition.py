@@ -15,6 +15,7 @@ motion parts them. :func:`realize_transition` does both.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -81,12 +82,15 @@ def prepare_transition(
     *,
     max_path_modules: int = 4,
     attempt: int = 0,
+    from_slg: Mapping[str, FloatArray] | None = None,
 ) -> PreparedTransition | None:
     """The alignment and the new state of a transition, or None when it cannot be done.
 
     ``attempt`` > 0 asks for another alignment than the first (the contact solved from
     a start perturbed by ``attempt`` times ``ALTERNATIVE_SPREAD_RAD``), for when no
-    motion reaches the first one.
+    motion reaches the first one. ``from_slg`` (module id -> SLG angles, rad), when
+    given, is where the first alignment is solved from instead: joint states known to
+    mate these faces (a plan from the goal back, where it made or released them).
 
     Raises:
         PlanningTimeout, PlanningCancelled: the budget ran out.
@@ -126,13 +130,29 @@ def prepare_transition(
         return None  # the new connection's faces cannot all be mated at once
     if contact.dim == 0 or not passes_condition_2(ctx, state, contact, spec):
         return None
-    q_axis = axis_start(ctx, state, contact, ends)
+    if from_slg is not None and attempt == 0:
+        hinted = state.configuration.with_joint_states(from_slg)
+        poses = model.poses_of(hinted)[0]
+        q_from = poses[contact.variables[:, 0], contact.variables[:, 1]]
+        q_axis: FloatArray | None = np.clip(q_from, contact.lower, contact.upper)
+    else:
+        q_axis = axis_start(ctx, state, contact, ends)
+    if q_axis is None and attempt > 0:
+        # not from where the modules stand (a local solve, maybe in a bad basin): from
+        # a start perturbed as another alignment's is
+        q_axis = axis_start(
+            ctx,
+            state,
+            contact,
+            ends,
+            start=_perturbed(ctx, contact, contact.q0, attempt),
+            tag=attempt,
+        )
+    elif q_axis is not None and attempt > 0:
+        q_axis = _perturbed(ctx, contact, q_axis, attempt)
     if q_axis is None:
         return None
     deflection = spec.deflection_quarters * math.pi / 2
-    if attempt > 0:
-        noise = ctx.rng().normal(0.0, attempt * ALTERNATIVE_SPREAD_RAD, len(q_axis))
-        q_axis = np.clip(q_axis + noise, contact.lower, contact.upper)
     found = _contact_and_approach(ctx, contact, ends, deflection, q_axis)
     if found is None:
         return None
@@ -152,6 +172,12 @@ def prepare_transition(
         return None
     moving = tuple(topo.module_ids[m] for m in contact.moving)
     return PreparedTransition(spec, state, after, free, approach, moving)
+
+
+def _perturbed(ctx: PlanContext, space: MotionSpace, q: FloatArray, attempt: int) -> FloatArray:
+    """``q`` perturbed for the ``attempt``-th other alignment, within the space's bounds."""
+    noise = ctx.rng().normal(0.0, attempt * ALTERNATIVE_SPREAD_RAD, len(q))
+    return np.clip(q + noise, space.lower, space.upper)
 
 
 def _contact_and_approach(
