@@ -86,6 +86,7 @@ def _worker(root: Path, overrides: dict[str, Any]) -> None:
                 ik_calls=doc.stats["ik_calls"],
                 replay_ok=report.ok,
                 reversed=bool(doc.stats.get("reversed", False)),
+                reverse_outcome=str(doc.stats.get("reverse_outcome", "")),
             )
         print(json.dumps(out), flush=True)
 

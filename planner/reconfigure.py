@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -27,7 +27,7 @@ from kinematics.module import slg_to_pose
 from kinematics.replay import replay
 from planner.budget import Budget, RunStats
 from planner.candidates import GoalMeasure, TransitionSpec, apply_transition, transition_candidates
-from planner.context import PlanContext, PlanState, StepDraft
+from planner.context import PlanContext, PlanSettings, PlanState, StepDraft
 from planner.document import build_document
 from planner.faces import path_modules
 from planner.invariants import impossibility
@@ -47,6 +47,7 @@ from topology.errors import (
     NoPlanFound,
     PlanningCancelled,
     PlanningTimeout,
+    StructureError,
 )
 from topology.parts import Connection
 from topology.plan import GoalMatch, PlanDocument
@@ -140,6 +141,32 @@ def _expand(
             hint += 1e4 * missing + math.dist(a, b)
             goal = h == 0 and measure.is_goal(apply_transition(topo, spec))
             yield Candidate(action=spec, cost=1.0, heuristic=float(h), hint=hint, goal_hint=goal)
+
+    return expand
+
+
+def _guided(
+    guide: list[Topology], max_path_modules: int
+) -> Callable[[_Node], Iterator[Candidate[TransitionSpec]]]:
+    """Expansions that follow ``guide``: from a node at its i-th topology, only the
+    transitions to its (i+1)-th, estimated by the transitions left along it, each
+    also with the further tries of a goal move after it (there is no other way on)."""
+    position = {topology: i for i, topology in enumerate(guide)}
+    made = [{c.normalized() for c in t.connections} for t in guide]
+
+    def expand(node: _Node) -> Iterator[Candidate[TransitionSpec]]:
+        topology = node.state.topology
+        i = position.get(topology)
+        if i is None or i + 1 == len(guide):
+            return
+        left = float(len(guide) - 2 - i)
+        for spec in transition_candidates(node.state.model):
+            if spec.connection.normalized() not in made[i + 1]:
+                continue
+            if apply_transition(topology, spec) == guide[i + 1]:
+                again = _goal_move_retries(node.state, spec, max_path_modules)
+                for k, each in enumerate((spec, *again)):
+                    yield Candidate(action=each, cost=1.0, heuristic=left, hint=float(k))
 
     return expand
 
@@ -336,13 +363,16 @@ def plan(
     first = _Node(PlanState(start.with_topology(start_topology), touching))
     lower_bound = _transitions_needed(measure, matched, start_topology, options.match)
 
-    def prepare(state: PlanState, spec: TransitionSpec) -> PreparedTransition | None:
+    def prepare(
+        state: PlanState, spec: TransitionSpec, from_slg: Mapping[str, np.ndarray] | None = None
+    ) -> PreparedTransition | None:
         return prepare_transition(
             ctx,
             state,
             spec,
             max_path_modules=options.max_path_modules + spec.extra_path_modules,
             attempt=spec.attempt,
+            from_slg=from_slg,
         )
 
     def realize(node: _Node, spec: TransitionSpec) -> _Node | None:
@@ -372,12 +402,61 @@ def plan(
         draft = finish_transition(ctx, node.prepared)
         return None if draft is None else _Node(node.state, node.prepared, draft)
 
+    key_of = (lambda n: n.state.topology) if matched else lambda n: measure.key(n.state.topology)
+
+    def with_goal_joints(steps: list[Step]) -> list[StepDraft]:
+        """The drafts of ``steps``, and the rotation to the goal joint states asked for."""
+        final = steps[-1].after if steps else first.state
+        drafts = [s.draft for s in steps]
+        targets = _goal_targets(final, goal, goal_topology, options)
+        if targets:
+            drafts.append(realize_rotation(ctx, final, targets, "to the goal joint states")[1])
+        return drafts
+
+    def follow(guide: Guide, allowance_s: float) -> list[_Node] | None:
+        """The transitions from one topology of ``guide`` to the next, each realised
+        forward from where the one before left the modules (its alignment solved first
+        from the guide's joint states for it), within ``allowance_s``; the nodes from
+        the start on, or None when one of them is not found."""
+        position = {topology: i for i, topology in enumerate(guide.topologies)}
+
+        def realize_along(node: _Node, spec: TransitionSpec) -> _Node | None:
+            hint = guide.joint_states[position[node.state.topology]]
+            prepared = prepare(node.state, spec, hint if spec.attempt == 0 else None)
+            if prepared is None and spec.attempt == 0:
+                prepared = prepare(node.state, spec)  # from where the modules stand
+            return None if prepared is None else _Node(prepared.after, prepared)
+
+        main = ctx.budget
+        ctx.budget = Budget(max_time_s=allowance_s, should_stop=should_stop)
+        try:
+            return search(
+                first,
+                expand=_guided(guide.topologies, options.max_path_modules),
+                realize=realize_along,
+                is_goal=lambda n: measure.is_goal(n.state.topology),
+                key=key_of,
+                max_expansions=options.max_expansions,
+                budget=ctx.budget,
+                seed=options.seed,
+                stats=stats,
+                progress=progress,
+                confirm=confirm,
+                retry=_another_alignment,
+            ).nodes
+        except (NoPlanFound, PlanningTimeout):
+            return None
+        finally:
+            ctx.budget = main
+
+    turn = _Turn(ctx, first.state, start, goal, options, should_stop, progress, follow)
+
     result = search(
         first,
         expand=_expand(measure, matched),
         realize=realize,
         is_goal=lambda n: measure.is_goal(n.state.topology),
-        key=(lambda n: n.state.topology) if matched else lambda n: measure.key(n.state.topology),
+        key=key_of,
         strategy=options.planner,
         max_expansions=options.max_expansions,
         budget=budget,
@@ -400,12 +479,35 @@ def plan(
             return None
 
         steps = _shortened(ctx, first.state, steps, realize_move, measure, should_stop)
-    final = steps[-1].after if steps else first.state
-    drafts = [s.draft for s in steps]
-    targets = _goal_targets(final, goal, goal_topology, options)
-    if targets:
-        _, draft = realize_rotation(ctx, final, targets, "to the goal joint states")
-        drafts.append(draft)
+    drafts = with_goal_joints(steps)
+    transitions = sum(d.kind == "transition" for d in drafts)
+    if options.reverse and transitions > lower_bound:
+        allowance_s = min(
+            budget.remaining_s() - REVERSE_RESERVE_S, max(SHORTEN_MIN_S, budget.elapsed_s())
+        )
+        turned = turn.run(transitions, allowance_s)
+        if turned is not None:
+            drafts = turned
+        elif turn.followed is not None:
+            try:
+                drafts = with_goal_joints([_step(n) for n in turn.followed[1:]])
+            except (NoPlanFound, PlanningTimeout):  # the plan found stands
+                turn.followed, turn.outcome = None, "no rotation to the goal joint states"
+    return _document(start, goal, options, settings, drafts, stats, t0, lower_bound, turn)
+
+
+def _document(
+    start: Configuration,
+    goal: Configuration,
+    options: PlanOptions,
+    settings: PlanSettings,
+    drafts: list[StepDraft],
+    stats: RunStats,
+    t0: float,
+    lower_bound: int,
+    turn: _Turn,
+) -> PlanDocument:
+    """The plan document of ``drafts``, its stats summing up the run begun at ``t0``."""
     summary = stats.as_dict()
     summary.update(
         time_s=time.perf_counter() - t0,
@@ -419,28 +521,7 @@ def plan(
         reverse=options.reverse,
         transitions_lower_bound=lower_bound,
     )
-    if options.reverse and summary["transitions"] > lower_bound:
-        t_reverse = time.perf_counter()
-        try:
-            turned = _turned_round(
-                ctx, first.state, start, goal, options, summary["transitions"], should_stop
-            )
-        except PlanningCancelled:
-            raise
-        except ModurError:  # the plan found stands; turning another round is optional
-            turned = None
-        summary.update(
-            reverse_time_s=time.perf_counter() - t_reverse,
-            reversed=turned is not None,
-            reverse_rejected=int(ctx.stats.extra.get("reverse_rejected", 0)),
-        )
-        if turned is not None:
-            drafts = turned
-            summary.update(
-                plan_length=len(drafts),
-                transitions=sum(d.kind == "transition" for d in drafts),
-            )
-        summary["time_s"] = time.perf_counter() - t0
+    summary.update(turn.summary())
     claim = GoalMatch(match=options.match, joint_states=list(options.goal_joint_states))
     return build_document(
         start,
@@ -453,24 +534,81 @@ def plan(
     )
 
 
+@dataclass
+class _Turn:
+    """The plan from the goal back of one run (at most one): what it needs, when it
+    ran, what it took, whether its turned plan is the one returned."""
+
+    ctx: PlanContext
+    first: PlanState
+    start: Configuration
+    goal: Configuration
+    options: PlanOptions
+    should_stop: Callable[[], bool] | None
+    progress: Callable[[dict[str, Any]], None] | None
+    #: realises a guide (topologies from the start's on) forward, move by move
+    follow: Callable[[Guide, float], list[_Node] | None] | None = None
+    tried: bool = False
+    time_s: float = 0.0
+    #: how it ended: "turned" (its plan turned round is returned), "followed" (its
+    #: moves realised forward are), "no time", "no plan back", "not shorter", "no
+    #: join" (not followed, and no rotation to where it begins) or "did not replay"
+    #: (and not followed)
+    outcome: str = ""
+    drafts: list[StepDraft] | None = None
+    #: the nodes of the plan back's moves realised forward, when turning it failed
+    followed: list[_Node] | None = None
+
+    def run(self, forward_transitions: int, allowance_s: float) -> list[StepDraft] | None:
+        """Plan back and turn round (once, :func:`_turned_round`), timing it; the drafts,
+        or None when it gave none or failed (the search's own plan, or search, stands)."""
+        self.tried = True
+        t_start = time.perf_counter()
+        try:
+            self.drafts = _turned_round(self, forward_transitions, allowance_s)
+        except PlanningCancelled:
+            raise
+        except ModurError as exc:  # turning another round is optional
+            self.drafts, self.outcome = None, f"failed: {exc}"
+        self.time_s = time.perf_counter() - t_start
+        return self.drafts
+
+    def summary(self) -> dict[str, Any]:
+        """The stats of the plan back, for a run that tried it."""
+        if not self.tried:
+            return {}
+        return {
+            "reverse_time_s": self.time_s,
+            "reversed": self.drafts is not None or self.followed is not None,
+            "reverse_rejected": int(self.outcome == "did not replay"),
+            "reverse_outcome": self.outcome,
+        }
+
+
+_JOIN_NOTE = "to the joint states the reversed plan begins from"
+
+#: Where between the start's poses and the join's targets (as fractions of the way) a
+#: via pose is tried when a face of the start touches one the turned plan locks again.
+JOIN_VIA_FRACTIONS = (0.5, 0.25, 0.75)
+
+
 def _join(
-    ctx: PlanContext, state: PlanState, targets: dict[str, np.ndarray]
+    ctx: PlanContext, first: PlanState, relocked: list[Connection], targets: dict[str, np.ndarray]
 ) -> list[StepDraft] | None:
-    """Rotations that bring ``targets``' modules to their poses: one module at a time
-    (the deepest first, so a module swings a subtree already in its final shape),
-    else all at once; None when neither is found."""
+    """Rotations that bring ``targets``' modules from ``first`` to their poses, where
+    the faces ``relocked`` (released) meet: one module at a time (the deepest first, so
+    a module swings a subtree already in its final shape), else all at once, else,
+    when a face of the start touches one of ``relocked``'s (a face touches one other at a
+    time), all at once to a via pose that parts it and on from there; None when none
+    is found."""
+    state = PlanState(first.configuration, _faces(first.topology, relocked, first.touching))
     tree = state.topology.tree
     order = sorted(targets, key=lambda m: -tree.depth[state.topology.index_of(m)])
     drafts: list[StepDraft] = []
     current = state
     try:
         for module in order:
-            current, draft = realize_rotation(
-                ctx,
-                current,
-                {module: targets[module]},
-                "to the joint states the reversed plan begins from",
-            )
+            current, draft = realize_rotation(ctx, current, {module: targets[module]}, _JOIN_NOTE)
             drafts.append(draft)
         return drafts
     except NoPlanFound:
@@ -478,13 +616,48 @@ def _join(
     except PlanningTimeout:
         return None
     try:
-        return [
-            realize_rotation(
-                ctx, state, targets, "to the joint states the reversed plan begins from"
-            )[1]
-        ]
-    except (NoPlanFound, PlanningTimeout):
+        return [realize_rotation(ctx, state, targets, _JOIN_NOTE)[1]]
+    except NoPlanFound:
+        pass
+    except PlanningTimeout:
         return None
+    if state.touching >= first.touching:
+        return None  # no face of the start is in the way
+    poses = first.poses
+    for fraction in JOIN_VIA_FRACTIONS:
+        via = {
+            m: (1.0 - fraction) * poses[first.topology.index_of(m)] + fraction * q
+            for m, q in targets.items()
+        }
+        try:
+            parted, leg = realize_rotation(ctx, first, via, _JOIN_NOTE)
+            onward = PlanState(
+                parted.configuration, _faces(parted.topology, relocked, parted.touching)
+            )
+            return [leg, realize_rotation(ctx, onward, targets, _JOIN_NOTE)[1]]
+        except NoPlanFound:
+            continue
+        except PlanningTimeout:
+            return None
+    return None
+
+
+def _faces(
+    topology: Topology, relocked: list[Connection], touching: frozenset[Connection]
+) -> frozenset[Connection]:
+    """``relocked``'s faces and then those of ``touching``, each only where it can be
+    mated beside the others (a face touches one other at a time, two modules join
+    once): the faces a rotation may find touching."""
+    faces: list[Connection] = []
+    for conn in (*relocked, *sorted(touching, key=str)):
+        if conn in faces:
+            continue
+        try:
+            Topology(topology.module_ids, topology.docks, (*topology.connections, *faces, conn))
+        except StructureError:
+            continue
+        faces.append(conn)
+    return frozenset(faces)
 
 
 def _end_joint_states(start: Configuration, plan_back: PlanDocument) -> dict[str, np.ndarray]:
@@ -503,29 +676,36 @@ REVERSE_RESERVE_S = 3.0
 
 
 def _turned_round(
-    ctx: PlanContext,
-    first: PlanState,
-    start: Configuration,
-    goal: Configuration,
-    options: PlanOptions,
-    forward_transitions: int,
-    should_stop: Callable[[], bool] | None,
+    turn: _Turn, forward_transitions: int, allowance_s: float
 ) -> list[StepDraft] | None:
     """The drafts of a plan from the goal back to the start turned round
     (:mod:`planner.reverse`), when it has fewer than ``forward_transitions`` and the
-    simulator replays it without a violation; else None. It runs on the allowance
-    shortening has: as long as the search took (at least ``SHORTEN_MIN_S``), within the
-    run's limit."""
-    main = ctx.budget
-    allowance_s = min(main.remaining_s() - REVERSE_RESERVE_S, max(SHORTEN_MIN_S, main.elapsed_s()))
+    simulator replays it without a violation; else None, and when the plan back is
+    shorter but its turned plan cannot be joined to the start or replayed, its moves
+    realised forward may be ``turn.followed``. The plan back may take ``allowance_s``
+    (none below 1 s), the join and the moves followed what is left of it and
+    ``REVERSE_RESERVE_S``; the run's ``progress`` gets the plan back's reports marked
+    ``"direction": "back"``."""
+    ctx, first, start, goal, options = turn.ctx, turn.first, turn.start, turn.goal, turn.options
+    t_begin = time.perf_counter()
     if allowance_s < 1.0:
+        turn.outcome = "no time"
         return None
     back_options = replace(options, goal_joint_states=(), time_limit_s=allowance_s, reverse=False)
+    back_progress = None
+    if turn.progress is not None:
+        report_to = turn.progress
+
+        def back_progress(report: dict[str, Any]) -> None:
+            report_to({**report, "direction": "back"})
+
     try:
-        back = plan(goal, start, back_options, should_stop=should_stop)
+        back = plan(goal, start, back_options, should_stop=turn.should_stop, progress=back_progress)
     except (NoPlanFound, PlanningTimeout, InvalidProblem):
+        turn.outcome = "no plan back"
         return None
     if back.stats["transitions"] >= forward_transitions:
+        turn.outcome = "not shorter"
         return None
     end = final_topology(goal.topology, back)
     start_topology = start.topology.locked_only()
@@ -535,6 +715,7 @@ def _turned_round(
     if rename is None:  # pragma: no cover - the search back ended on the start
         return None
     drafts = reversed_drafts(back, rename)
+    guide = _guide(first.topology, drafts, _mating_joint_states(goal, back, rename))
     targets = {}
     for module, q in _end_joint_states(goal, back).items():
         own = rename[module]
@@ -542,12 +723,26 @@ def _turned_round(
             inp = first.model.input_connector[first.topology.index_of(own)]
             targets[own] = slg_to_pose(q, inp)[0]
     if targets:
-        # to where the turned plan begins; its first step locks faces that meet there
-        touching = set(first.touching)
-        if drafts and drafts[0].connect is not None:
-            touching.add(replace(drafts[0].connect, locked=False))
-        joins = _join(ctx, PlanState(first.configuration, frozenset(touching)), targets)
+        # to where the turned plan begins: the faces its transitions lock again meet
+        # there (the plan back released them)
+        relocked = [replace(d.connect, locked=False) for d in drafts if d.connect is not None]
+        # the moves followed forward first, on half of what is left of the allowance
+        # (with the reserve): a forward plan needs no join and replays as any does;
+        # else the join, on the rest
+        if _followed(turn, guide, 0.5 * _left_s(turn, allowance_s, t_begin)):
+            return None
+        join_s = _left_s(turn, allowance_s, t_begin)
+        if join_s <= 0.0:
+            turn.outcome = "no time"
+            return None
+        main = ctx.budget
+        ctx.budget = Budget(max_time_s=join_s, should_stop=turn.should_stop)
+        try:
+            joins = _join(ctx, first, relocked, targets)
+        finally:
+            ctx.budget = main
         if joins is None:
+            turn.outcome = "no join"
             return None
         last = joins[-1]
         if drafts and drafts[0].kind == "transition" and not drafts[0].module_ids:
@@ -569,6 +764,71 @@ def _turned_round(
         goal_match=GoalMatch(match=options.match, joint_states=list(options.goal_joint_states)),
     )
     if not replay(document, motion=ctx.settings.motion).ok:
-        ctx.stats.extra["reverse_rejected"] = 1  # it did not replay without a violation
+        if not targets and _followed(turn, guide, _left_s(turn, allowance_s, t_begin)):
+            return None
+        turn.outcome = "did not replay"
         return None
+    turn.outcome = "turned"
     return drafts
+
+
+def _left_s(turn: _Turn, allowance_s: float, t_begin: float) -> float:
+    """What is left of the plan back's ``allowance_s`` and the reserve, begun at
+    ``t_begin``, within the run's limit (s)."""
+    spent_s = time.perf_counter() - t_begin
+    return min(turn.ctx.budget.remaining_s(), allowance_s + REVERSE_RESERVE_S - spent_s)
+
+
+@dataclass(frozen=True)
+class Guide:
+    """A plan's moves as a guide: the topologies it passes through (the start's
+    first) and, per move, the joint states (module id -> SLG angles, rad) at which it
+    mates its faces."""
+
+    topologies: list[Topology]
+    joint_states: list[dict[str, np.ndarray]]
+
+
+def _guide(
+    start: Topology, drafts: list[StepDraft], joint_states: list[dict[str, np.ndarray]]
+) -> Guide:
+    """The guide of the transitions of ``drafts`` from ``start``, with ``joint_states``
+    (one per transition) where each mates its faces."""
+    topologies = [start]
+    for d in drafts:
+        if d.kind == "transition" and d.connect is not None and d.release is not None:
+            made = topologies[-1].connect(
+                d.connect.a, d.connect.b, deflection_quarters=d.connect.deflection_quarters
+            )
+            topologies.append(made.disconnect(d.release.a))
+    assert len(joint_states) == len(topologies) - 1
+    return Guide(topologies, joint_states)
+
+
+def _mating_joint_states(
+    start: Configuration, plan_back: PlanDocument, rename: Mapping[str, str]
+) -> list[dict[str, np.ndarray]]:
+    """Per transition of ``plan_back`` turned round (in the turned order), the joint
+    states, renamed, where it locks its faces again: where the plan back's transition
+    released them, at the end of its motion."""
+    joints = {m: start.slg_of(m) for m in start.module_ids}
+    after: list[dict[str, np.ndarray]] = []
+    for step in plan_back.steps:
+        for waypoint in step.waypoints:
+            for module, angles in waypoint.slg_deg.items():
+                joints[module] = deg_to_rad(np.asarray(angles, dtype=float))
+        if step.kind == "transition" and step.connect is not None and step.release is not None:
+            after.append({rename.get(m, m): q for m, q in joints.items()})
+    return after[::-1]
+
+
+def _followed(turn: _Turn, guide: Guide, left_s: float) -> bool:
+    """Whether the moves of ``guide`` were realised forward, one after the other from
+    the start, within ``left_s``: then they are ``turn.followed``."""
+    if turn.follow is None or left_s <= 0.0:
+        return False
+    nodes = turn.follow(guide, left_s)
+    if nodes is None:
+        return False
+    turn.followed, turn.outcome = nodes, "followed"
+    return True

@@ -85,3 +85,5 @@ def test_plan_status_names_what_the_planner_reports() -> None:
         {"nodes_expanded": 3, "nodes_generated": 9, "best_h": 2.0, "motion": "M_C to M_R.B"}
     )
     assert "best remaining estimate 2" in more and "planning M_C to M_R.B" in more
+    back = plan_status({"nodes_expanded": 1, "nodes_generated": 2, "direction": "back"})
+    assert back == "from the goal back, 1 expanded, 2 generated"

@@ -67,8 +67,10 @@ class StatusLine:
 
 def plan_status(report: dict[str, Any]) -> str:
     """The planner's progress report in words: nodes expanded and generated, the open
-    list, the best remaining estimate and the motion being planned when it says them."""
-    parts = [
+    list, the best remaining estimate and the motion being planned when it says them;
+    first, when the report is of the plan from the goal back, that it is."""
+    parts = ["from the goal back"] if report.get("direction") == "back" else []
+    parts += [
         f"{report.get('nodes_expanded', 0)} expanded",
         f"{report.get('nodes_generated', 0)} generated",
     ]
