@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_walks.py [--variants today,counts,matching,matching-w2]
         [--time-limit 60] [--time-limit-large 120] [--only NAME,...] [--json FILE]
-        [--plot FILE.png]
+        [--plot FILE.png] [--backwards]
 
 Every variant plans in a process of its own (seed 0); the problems go one after
 another, each to every variant in turn, so that the variants see the same load on a
@@ -19,6 +19,8 @@ the others are this tree's planner with ``PlanOptions`` overrides:
 
 Problems of 20 modules get ``--time-limit-large``. The table gives, per cell (shape,
 n, k), each variant's outcome, time and plan length against the walk's.
+``--backwards`` plans every walk undone: from its goal (with its joint states) back to
+its start's topology, a problem of as many transitions that the walks were not made from.
 """
 
 from __future__ import annotations
@@ -162,6 +164,11 @@ def main() -> None:
     parser.add_argument("--json", default="", help="write every run to this file")
     parser.add_argument("--plot", default="", help="write the figure to this PNG")
     parser.add_argument("--from-json", default="", help="print the tables of a saved run")
+    parser.add_argument(
+        "--backwards",
+        action="store_true",
+        help="plan each walk from its goal back to its start (the start's topology as goal)",
+    )
     args = parser.parse_args()
     if args.worker:
         job = json.loads(sys.stdin.readline())
@@ -179,6 +186,10 @@ def main() -> None:
         for e in index
         if not wanted or e["name"] in wanted
     ]
+    if args.backwards:  # the walk undone: as many transitions, reversed and in reverse order
+        entries = [
+            {**e, "start": e["goal"], "goal": e["start"], "backwards": True} for e in entries
+        ]
     with open("/proc/loadavg") as f:
         print(f"load average before: {f.read().split()[:3]}", flush=True)
     runs: dict[str, dict[str, dict[str, Any]]] = {}
