@@ -221,6 +221,28 @@ def _goal_move_retries(
 #: Alignments tried for one transition whose motion OMPL cannot plan (the first included).
 ALIGNMENTS_PER_TRANSITION = 3
 
+#: Alignments tried for a move of a shorter plan (each from a start perturbed more, on
+#: the default path and on the wider one). A shorter sequence is known to reach the goal
+#: on the topology and there are few of them, so each move is worth more inverse
+#: kinematics than a move of the search: on tree20_k8_s2 planned backwards the starts
+#: perturbed 1.2-1.5 rad realised the two moves that make the plan the walk's length.
+SHORTEN_ALIGNMENTS = 6
+
+
+def _shortening_tries(
+    state: PlanState, spec: TransitionSpec, max_path_modules: int
+) -> list[TransitionSpec]:
+    """A move of a shorter plan as the search tries a goal move, then from starts
+    perturbed further, on the default path and then on the wider one."""
+    tries = [spec, *_goal_move_retries(state, spec, max_path_modules)]
+    tries += [replace(spec, attempt=a) for a in range(GOAL_MOVE_ATTEMPTS, SHORTEN_ALIGNMENTS)]
+    if any(t.extra_path_modules for t in tries):  # the path is longer than the default
+        tries += [
+            replace(spec, attempt=a, extra_path_modules=WIDER_PATH_MODULES)
+            for a in range(1, SHORTEN_ALIGNMENTS)
+        ]
+    return tries
+
 
 def _another_alignment(spec: TransitionSpec) -> TransitionSpec | None:
     """The same transition asking for another alignment, while any are left to try."""
@@ -471,7 +493,7 @@ def plan(
     if options.shorten:
 
         def realize_move(state: PlanState, spec: TransitionSpec) -> Realized | None:
-            for again in (spec, *_goal_move_retries(state, spec, options.max_path_modules)):
+            for again in _shortening_tries(state, spec, options.max_path_modules):
                 prepared = prepare(state, again)
                 draft = None if prepared is None else finish_transition(ctx, prepared)
                 if prepared is not None and draft is not None:
