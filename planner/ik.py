@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
 
 from kinematics._types import FloatArray
 from planner.budget import Budget, RunStats
@@ -129,6 +128,10 @@ def _multistart(
     options: IkOptions,
     budget: Budget | None,
 ) -> IkOutcome:
+    # scipy.optimize takes about 0.45 s to import: a plan that the checks before the
+    # search refuse (``modur plan`` of an impossible goal) does not wait for it
+    from scipy.optimize import least_squares
+
     lo, hi = box
     d = len(start)
     eye = np.eye(d) * options.fd_step
