@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from api.cli.main import main
+from hw_bridge.codes import Fault
 from hw_bridge.discovery import open_link
 from hw_bridge.messages import Ping
 from hw_bridge.sim.fleet import SimModuleSpec
@@ -174,6 +175,14 @@ def test_hw_clear_faults_clears_what_is_latched_and_journals_it(
             server.modules["m1"].auto_reset = False  # its faults outlive a reconnection
         link = open_link(str(ports["m1"]), expect_id="m1", settings=FAST)
         link.emergency_stop()  # latches ESTOP on m1
+        # STOP is sent without waiting for its ACK, and a pseudo-terminal closed at
+        # once may drop what the device has not read yet: close once it has latched
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            with server.locked():
+                if server.modules["m1"].engine.latched & Fault.ESTOP:
+                    break
+            time.sleep(0.01)
         link.close()
         journal = tmp_path / "journal.jsonl"
         argv = ["hw", "clear-faults", "--ports", f"m1={ports['m1']},{ports['m2']}"]
