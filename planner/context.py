@@ -8,6 +8,8 @@ primitive's motion before the plan gives it absolute times.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Literal
@@ -144,6 +146,17 @@ class PlanContext:
         #: local key of two faces (planner.move_cache) -> their position-and-axis
         #: alignment, or None when it cannot be reached
         self.axis_cache: dict[Any, FloatArray | None] = {}
+
+    @contextmanager
+    def within(self, max_time_s: float, should_stop: Callable[[], bool] | None) -> Iterator[Budget]:
+        """A budget of its own for part of the run (shortening, the plan back's join):
+        ``self.budget`` while the block runs, the run's own again after it."""
+        main = self.budget
+        self.budget = Budget(max_time_s=max_time_s, should_stop=should_stop)
+        try:
+            yield self.budget
+        finally:
+            self.budget = main
 
     @cached_property
     def table(self) -> WorkspaceTable:

@@ -50,7 +50,7 @@ from topology.errors import (
     StructureError,
 )
 from topology.parts import Connection
-from topology.plan import GoalMatch, PlanDocument
+from topology.plan import GoalMatch, PlanDocument, PlanStep
 from topology.units import deg_to_rad
 
 __all__ = ["plan"]
@@ -330,11 +330,8 @@ def _shortened(
     if allowance_s <= 0.0:
         return steps
     t0 = time.perf_counter()
-    ctx.budget = Budget(max_time_s=allowance_s, should_stop=should_stop)
-    try:
+    with ctx.within(allowance_s, should_stop):
         shorter = shorten(start, steps, realize=realize_move, is_goal=measure.is_goal)
-    finally:
-        ctx.budget = main
     ctx.stats.extra["shortened_by"] = len(steps) - len(shorter)
     ctx.stats.extra["shorten_time_s"] = time.perf_counter() - t0
     return shorter
@@ -449,27 +446,24 @@ def plan(
                 prepared = prepare(node.state, spec)  # from where the modules stand
             return None if prepared is None else _Node(prepared.after, prepared)
 
-        main = ctx.budget
-        ctx.budget = Budget(max_time_s=allowance_s, should_stop=should_stop)
         try:
-            return search(
-                first,
-                expand=_guided(guide.topologies, options.max_path_modules),
-                realize=realize_along,
-                is_goal=lambda n: measure.is_goal(n.state.topology),
-                key=key_of,
-                max_expansions=options.max_expansions,
-                budget=ctx.budget,
-                seed=options.seed,
-                stats=stats,
-                progress=progress,
-                confirm=confirm,
-                retry=_another_alignment,
-            ).nodes
+            with ctx.within(allowance_s, should_stop) as own:
+                return search(
+                    first,
+                    expand=_guided(guide.topologies, options.max_path_modules),
+                    realize=realize_along,
+                    is_goal=lambda n: measure.is_goal(n.state.topology),
+                    key=key_of,
+                    max_expansions=options.max_expansions,
+                    budget=own,
+                    seed=options.seed,
+                    stats=stats,
+                    progress=progress,
+                    confirm=confirm,
+                    retry=_another_alignment,
+                ).nodes
         except (NoPlanFound, PlanningTimeout):
             return None
-        finally:
-            ctx.budget = main
 
     turn = _Turn(ctx, first.state, start, goal, options, should_stop, progress, follow)
 
@@ -682,14 +676,22 @@ def _faces(
     return frozenset(faces)
 
 
-def _end_joint_states(start: Configuration, plan_back: PlanDocument) -> dict[str, np.ndarray]:
-    """Every module's joint state where ``plan_back`` ends (rad)."""
+def _joint_states_after(
+    start: Configuration, plan_back: PlanDocument
+) -> Iterator[tuple[PlanStep, dict[str, np.ndarray]]]:
+    """Each step of ``plan_back`` with every module's joint state after it (rad)."""
     joints = {m: start.slg_of(m) for m in start.module_ids}
     for step in plan_back.steps:
         for waypoint in step.waypoints:
             for module, angles in waypoint.slg_deg.items():
                 joints[module] = deg_to_rad(np.asarray(angles, dtype=float))
-    return joints
+        yield step, dict(joints)
+
+
+def _end_joint_states(start: Configuration, plan_back: PlanDocument) -> dict[str, np.ndarray]:
+    """Every module's joint state where ``plan_back`` ends (rad)."""
+    after = [joints for _, joints in _joint_states_after(start, plan_back)]
+    return after[-1] if after else {m: start.slg_of(m) for m in start.module_ids}
 
 
 #: Time left of the run that the plan back may not use: the join and the replay of
@@ -757,12 +759,8 @@ def _turned_round(
         if join_s <= 0.0:
             turn.outcome = "no time"
             return None
-        main = ctx.budget
-        ctx.budget = Budget(max_time_s=join_s, should_stop=turn.should_stop)
-        try:
+        with ctx.within(join_s, turn.should_stop):
             joins = _join(ctx, first, relocked, targets)
-        finally:
-            ctx.budget = main
         if joins is None:
             turn.outcome = "no join"
             return None
@@ -833,14 +831,11 @@ def _mating_joint_states(
     """Per transition of ``plan_back`` turned round (in the turned order), the joint
     states, renamed, where it locks its faces again: where the plan back's transition
     released them, at the end of its motion."""
-    joints = {m: start.slg_of(m) for m in start.module_ids}
-    after: list[dict[str, np.ndarray]] = []
-    for step in plan_back.steps:
-        for waypoint in step.waypoints:
-            for module, angles in waypoint.slg_deg.items():
-                joints[module] = deg_to_rad(np.asarray(angles, dtype=float))
-        if step.kind == "transition" and step.connect is not None and step.release is not None:
-            after.append({rename.get(m, m): q for m, q in joints.items()})
+    after = [
+        {rename.get(m, m): q for m, q in joints.items()}
+        for step, joints in _joint_states_after(start, plan_back)
+        if step.kind == "transition" and step.connect is not None and step.release is not None
+    ]
     return after[::-1]
 
 
