@@ -50,6 +50,8 @@ VECTORS: dict[str, Any] = json.loads(
 )
 OFF = (Direction.OFF, 0)
 LSB_DEG = 360.0 / 4096.0
+#: The module model's tick (firmware/sim/module_model.h): it samples the relays once a tick.
+MODEL_TICK_S = 0.005
 
 
 class RawPort:
@@ -293,7 +295,10 @@ def test_connector_lock_runs_its_phases_and_locks_the_hook(
     gaps = [b[0] - a[0] for a, b in itertools.pairwise(samples)]
     if max(gaps) < 300:  # polled often enough on the chip's clock to see every phase
         assert seen == [*order, ConnectorPhase.LOCKED]
-    assert device.state()["hooks"][2] == pytest.approx(1.0)
+    # the module model samples the relays once per 5 ms tick (MODEL_TICK_S), so 2.000 s
+    # of forward running is 399 or 400 ticks of it, as the command falls on its grid
+    one_tick = MODEL_TICK_S / MechanicsParams().hook_lock_s
+    assert device.state()["hooks"][2] == pytest.approx(1.0, abs=one_tick + 1e-6)
     on, off = [e for e in device.relay_events() if e["on"] & (1 << 8) or e["on"] == 0][:2]
     assert abs((off["t_ns"] - on["t_ns"]) / 1e6 - 2000) < 3
 
